@@ -1,0 +1,17 @@
+"""tdlab: value-based reinforcement learning studies, run as compiled populations of agents.
+
+``tdlab.run(study, **overrides)`` runs every configuration × seed of a study and
+returns :class:`~tdlab.results.results.Results`; ``tdlab.presets()`` lists the
+bundled studies.
+"""
+
+__version__ = "0.1.0"
+
+from tdlab import _compile_cache  # noqa: E402,F401  (before any kernel is defined)
+
+from tdlab.api import run  # noqa: E402
+from tdlab.errors import UserError  # noqa: E402
+from tdlab.experiment.study import preset_descriptions as presets  # noqa: E402
+from tdlab.results.results import Results  # noqa: E402
+
+__all__ = ["run", "presets", "Results", "UserError", "__version__"]

@@ -1,0 +1,175 @@
+"""The ``tdlab`` command: a thin layer over the Python API.
+
+    tdlab presets                         list the bundled studies
+    tdlab run STUDY --out DIR [options]   run a preset or a YAML study
+    tdlab plot DIR                        redraw a run folder's figures
+
+Bad input ends with one message naming the key and value, exit status 2, and
+nothing written.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from tdlab.errors import UserError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Value-based RL studies (tabular and linear Q-learning) run as compiled populations.")
+console = Console(stderr=True)
+out = Console()
+
+EXIT_BAD_INPUT = 2
+
+
+def _fail(message: str) -> None:
+    console.print(f"[bold red]error:[/] {message}", highlight=False, markup=True)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+@app.command()
+def presets() -> None:
+    """List every preset with its one-line description."""
+    from tdlab.experiment.study import preset_descriptions
+
+    table = Table(show_header=True, header_style="bold")
+    table.add_column("preset")
+    table.add_column("description")
+    for name, description in preset_descriptions().items():
+        table.add_row(name, description)
+    out.print(table)
+
+
+def _format(mean: float, low: float | None = None, high: float | None = None) -> str:
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return "—"
+    if low is None:
+        return f"{mean:.2f}"
+    return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def print_summary(summary) -> None:
+    """The end-of-run table: final return with 95% CI, IQM, test return, divergences."""
+    table = Table(title="final performance per configuration (over seeds)", header_style="bold")
+    table.add_column("configuration")
+    table.add_column("seeds", justify="right")
+    table.add_column("return, last 10% (mean [95% CI])", justify="right")
+    table.add_column("IQM", justify="right")
+    has_test = "test_return_mean" in summary.columns
+    if has_test:
+        table.add_column("greedy test return", justify="right")
+    table.add_column("diverged", justify="right")
+    for _, row in summary.iterrows():
+        cells = [str(row["label"]), str(row["seeds"]),
+                 _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
+                 _format(row["final_return_iqm"])]
+        if has_test:
+            cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
+        cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
+        table.add_row(*cells)
+    out.print(table)
+
+
+@app.command()
+def run(
+    study: str = typer.Argument(..., help="A preset name (see `tdlab presets`) or a study YAML file."),
+    out_dir: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder to write (default runs/NAME)."),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds (agents) per configuration."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", help="Training episodes per agent."),
+    assignments: List[str] = typer.Option([], "--set", help="Override KEY=VALUE (dotted key, YAML value); repeatable."),
+    engine: str = typer.Option("auto", "--engine", help="auto, compiled or python."),
+    force: bool = typer.Option(False, "--force", help="Replace a non-empty --out folder."),
+    threads: Optional[int] = typer.Option(None, "--threads", help="Threads of the compiled engine (default: all cores)."),
+    plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the figures into DIR/plots."),
+) -> None:
+    """Run a study: every configuration × seed, then write the run folder and print the summary."""
+    from tdlab.api import execute, prepare
+    from tdlab.experiment.study import parse_assignment
+    from tdlab.results import rundir
+
+    try:
+        overrides = dict(parse_assignment(a) for a in assignments)
+        if seeds is not None:
+            overrides["seeds"] = seeds
+        if episodes is not None:
+            overrides["episodes"] = episodes
+        if threads is not None:
+            import numba
+
+            if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
+                raise UserError(f"--threads: must be between 1 and {numba.config.NUMBA_NUM_THREADS} (got {threads})")
+            numba.set_num_threads(threads)
+        prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
+        target = out_dir if out_dir is not None else Path("runs") / prepared.study.name
+        rundir.check_target(target, force)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+
+    n_agents = len(prepared.agents)
+    console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
+                  f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)")
+    started = time.perf_counter()
+    steps = [0]
+    columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("episodes"), TimeElapsedColumn(), TextColumn("{task.fields[rate]}")]
+    try:
+        with Progress(*columns, console=console, transient=False) as bar:
+            task = bar.add_task("training", total=prepared.total_episodes, rate="")
+
+            def progress(done: int, new_steps: int) -> None:
+                steps[0] += new_steps
+                elapsed = max(time.perf_counter() - started, 1e-9)
+                bar.update(task, advance=done, rate=f"{steps[0] / elapsed:,.0f} agent-steps/s")
+
+            results = execute(prepared, progress)
+        with console.status("writing the run folder and figures"):
+            results.save(target, force=force, plots=plots)
+    except KeyboardInterrupt:
+        console.print("[yellow]interrupted: no run folder was written[/]")
+        raise typer.Exit(130)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+    print_summary(results.summary)
+    rate = results.run.get("agent_steps_per_second") or 0
+    out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['seconds']:.1f} s ({rate:,.0f} per second)")
+    out.print(f"run folder: {target}")
+    if plots:
+        out.print(f"figures:    {target / rundir.PLOTS_DIR}")
+
+
+@app.command()
+def plot(directory: Path = typer.Argument(..., help="A run folder written by `tdlab run`.")) -> None:
+    """Redraw every figure of a run folder from its files alone."""
+    from tdlab.plots import plot_run
+
+    try:
+        files = plot_run(directory)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+    for path in files:
+        out.print(str(path))
+
+
+def main() -> None:
+    """Entry point of the ``tdlab`` script."""
+    try:
+        app()
+    except UserError as exc:  # pragma: no cover - commands catch their own
+        console.print(f"[bold red]error:[/] {exc}")
+        sys.exit(EXIT_BAD_INPUT)
+
+
+if __name__ == "__main__":
+    main()

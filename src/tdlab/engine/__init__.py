@@ -1,0 +1,108 @@
+"""The population engine: configurations × seeds → agents → episode records.
+
+``simulate`` decides, per configuration, whether it runs on the compiled
+engine (an environment with a kernel, features it supports) or on the python
+path (any other Gymnasium environment), builds every agent, runs them, and
+returns the agents (with their learned state) and an :class:`EpisodeLog`.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Literal
+
+import gymnasium as gym
+import numpy as np
+
+from tdlab.engine.agents import Agent, EpisodeLog, make_agent
+from tdlab.engine.compiled_runner import Progress, run_compiled
+from tdlab.engine.python_runner import make_env, run_agent_python
+from tdlab.envs.compiled import COMPILED_ENVS
+from tdlab.errors import UserError
+from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
+from tdlab.experiment.study import Configuration
+
+Engine = Literal["auto", "compiled", "python"]
+ENGINES = ("auto", "compiled", "python")
+
+
+def _spaces(study) -> tuple[int, int, int | None]:
+    """(observation dimension, number of actions, number of discrete observations or None)."""
+    env_id = study.env.id
+    if env_id not in gym.envs.registry:
+        raise UserError(f"env.id: unknown environment {env_id!r} (not registered with Gymnasium)")
+    try:
+        env = make_env(study)
+    except Exception as exc:  # gymnasium raises many types for bad ids and arguments
+        raise UserError(f"env: cannot make {env_id!r}: {exc}") from None
+    try:
+        obs_space, act_space = env.observation_space, env.action_space
+    finally:
+        env.close()
+    if not isinstance(act_space, gym.spaces.Discrete):
+        raise UserError(f"env.id: {env_id} has a {type(act_space).__name__} action space; tdlab needs Discrete actions")
+    if isinstance(obs_space, gym.spaces.Discrete):
+        return 1, int(act_space.n), int(obs_space.n)
+    if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1:
+        return int(obs_space.shape[0]), int(act_space.n), None
+    raise UserError(f"env.id: {env_id} has a {obs_space} observation space; tdlab needs a 1-D Box or Discrete")
+
+
+def _check_features(study, obs_dim: int, n_discrete: int | None) -> None:
+    features = study.features
+    if n_discrete is not None and not isinstance(features, DiscreteFeatures):
+        raise UserError(f"features.kind: {study.env.id} has Discrete observations; use features.kind: discrete "
+                        f"with learner.kind: tabular (got {features.kind!r})")
+    if n_discrete is None and isinstance(features, DiscreteFeatures):
+        raise UserError(f"features.kind: {study.env.id} has Box observations, which are no table index; "
+                        "use bins or random_units (got 'discrete')")
+    if isinstance(features, BinsFeatures) and len(features.bins) != obs_dim:
+        raise UserError(f"features.bins: {study.env.id} observations have {obs_dim} dimensions, "
+                        f"got bins for {len(features.bins)}")
+
+
+def uses_compiled(study, engine: Engine) -> bool:
+    """Whether a configuration runs on the compiled engine (refusing an impossible request)."""
+    available = study.env.id in COMPILED_ENVS and isinstance(study.features, (RandomUnitsFeatures, BinsFeatures))
+    if engine == "compiled" and not available:
+        raise UserError(f"--engine compiled: {study.env.id} has no compiled kernel; use --engine python or auto")
+    return available and engine != "python"
+
+
+def build_agents(configurations: list[Configuration], engine: Engine = "auto") -> tuple[list[Agent], list[bool]]:
+    """Every agent of the study (configuration-major), and whether each runs compiled."""
+    if engine not in ENGINES:
+        raise UserError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
+    agents: list[Agent] = []
+    compiled: list[bool] = []
+    for configuration in configurations:
+        study = configuration.study
+        on_kernel = uses_compiled(study, engine)
+        if on_kernel:
+            spec = COMPILED_ENVS[study.env.id]
+            spec.params(study.env.id, study.env.kwargs)  # refuse unknown keyword arguments now
+            obs_dim, n_actions, n_discrete = spec.obs_dim, spec.n_actions, None
+        else:
+            obs_dim, n_actions, n_discrete = _spaces(study)
+        _check_features(study, obs_dim, n_discrete)
+        for seed_index in range(study.seeds):
+            agents.append(make_agent(len(agents), seed_index, configuration, obs_dim, n_actions, n_discrete))
+            compiled.append(on_kernel)
+    return agents, compiled
+
+
+def simulate(agents: list[Agent], compiled: list[bool], progress: Progress | None = None) -> EpisodeLog:
+    """Run every agent (training, then the greedy test phase) and log their episodes."""
+    width = max(a.study.episodes + a.study.test_episodes for a in agents)
+    log = EpisodeLog.empty(len(agents), width)
+    groups: dict[tuple, list[int]] = defaultdict(list)
+    for agent, on_kernel in zip(agents, compiled):
+        if on_kernel:
+            signature = (agent.study.env.id, agent.study.features.kind, agent.w.shape, agent.unit_W.shape)
+            groups[signature].append(agent.index)
+    for signature, rows in groups.items():
+        run_compiled([agents[r] for r in rows], COMPILED_ENVS[signature[0]], log, np.array(rows), progress)
+    for agent, on_kernel in zip(agents, compiled):
+        if not on_kernel:
+            run_agent_python(agent, log, agent.index, progress)
+    return log

@@ -1,0 +1,85 @@
+"""Agents: one configuration and one seed, with their initial learned state.
+
+Building an agent draws its random parameters (features, Q₀) from its own
+initialisation stream, so the python path and the compiled engine start every
+agent from the same weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tdlab.engine.random import init_generator, kernel_state
+from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures
+from tdlab.experiment.study import Configuration
+from tdlab.features.random_units import ACTIVATION_CODE, draw_units
+
+
+@dataclass
+class Agent:
+    """One member of the population and everything it learns or draws with."""
+
+    index: int
+    seed_index: int
+    configuration: Configuration
+    n_actions: int
+    obs_dim: int
+    #: Weights w[a, i] (linear) or the table Q stored action-major as w[a, s].
+    w: np.ndarray
+    rng: np.ndarray  # xoshiro256** state of the acting stream
+    unit_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    unit_b: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def study(self):
+        return self.configuration.study
+
+    @property
+    def activation_code(self) -> int:
+        features = self.study.features
+        return ACTIVATION_CODE[features.activation] if isinstance(features, RandomUnitsFeatures) else 0
+
+
+def n_table_states(features, n_discrete: int | None) -> int:
+    """Number of rows of a table for these features (bins or a Discrete space)."""
+    if isinstance(features, BinsFeatures):
+        return features.n_states
+    assert n_discrete is not None
+    return n_discrete
+
+
+def make_agent(index: int, seed_index: int, configuration: Configuration, obs_dim: int, n_actions: int,
+               n_discrete: int | None = None) -> Agent:
+    """Draw agent ``index`` (seed ``seed_index`` of ``configuration``) ready to learn."""
+    study = configuration.study
+    rng = init_generator(study.seed, seed_index)
+    features = study.features
+    if isinstance(features, RandomUnitsFeatures):
+        unit_W, unit_b = draw_units(rng, features.scales, features.units_per_scale, obs_dim)
+        w = np.zeros((n_actions, features.n_features))
+        return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
+                     unit_W, unit_b)
+    w = np.full((n_actions, n_table_states(features, n_discrete)), study.learner.q_init, dtype=np.float64)
+    return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index))
+
+
+@dataclass
+class EpisodeLog:
+    """Per-agent, per-episode records (training episodes first, then test ones)."""
+
+    returns: np.ndarray  # (N, E) float64, NaN where an episode did not run
+    lengths: np.ndarray  # (N, E) int64
+    epsilons: np.ndarray  # (N, E) float64
+    diverged_at: np.ndarray  # (N,) int64, −1 if the agent never diverged
+    steps: int = 0
+
+    @classmethod
+    def empty(cls, n_agents: int, n_episodes: int) -> "EpisodeLog":
+        return cls(
+            returns=np.full((n_agents, n_episodes), np.nan),
+            lengths=np.zeros((n_agents, n_episodes), dtype=np.int64),
+            epsilons=np.full((n_agents, n_episodes), np.nan),
+            diverged_at=np.full(n_agents, -1, dtype=np.int64),
+        )

@@ -1,0 +1,93 @@
+"""Drive a group of agents through the compiled kernel, in chunks of episodes.
+
+The kernel runs a chunk of episodes for the whole group and returns to Python,
+which updates the progress bar and lets Ctrl-C through; the learned state lives
+in arrays, so chunking does not change any result.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numba
+import numpy as np
+
+from tdlab.engine import kernel
+from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.envs.compiled import CompiledEnv
+from tdlab.exploration import schedules
+from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures
+from tdlab.learners.td import RULE_CODE
+
+#: Progress callback: (agent-episodes finished, agent-steps taken) since the last call.
+Progress = Callable[[int, int], None]
+
+
+def _stack(arrays: list[np.ndarray], dtype=np.float64) -> np.ndarray:
+    return np.ascontiguousarray(np.stack(arrays), dtype=dtype)
+
+
+def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: np.ndarray,
+                 progress: Progress | None = None, chunks: int = 50) -> None:
+    """Train and test ``agents`` (one signature) on kernel ``env``; fill ``log`` rows ``rows``."""
+    studies = [a.study for a in agents]
+    first = studies[0]
+    n = len(agents)
+    n_train = np.array([s.episodes for s in studies], dtype=np.int64)
+    n_test = np.array([s.test_episodes for s in studies], dtype=np.int64)
+    max_steps = np.array([s.env.max_episode_steps or env.default_max_episode_steps for s in studies], dtype=np.int64)
+    env_params = _stack([env.params(s.env.id, s.env.kwargs) for s in studies])
+
+    features = first.features
+    if isinstance(features, RandomUnitsFeatures):
+        feat_kind, learner_kind = kernel.FEATURES_RANDOM_UNITS, kernel.LINEAR
+        unit_W = _stack([a.unit_W.T for a in agents])  # (N, D, units): see random_units.compute
+        unit_b = _stack([a.unit_b for a in agents])
+        low = high = np.zeros((n, env.obs_dim))
+        count = np.ones((n, env.obs_dim), dtype=np.int64)
+    else:
+        assert isinstance(features, BinsFeatures)
+        feat_kind, learner_kind = kernel.FEATURES_BINS, kernel.TABULAR
+        unit_W = np.zeros((n, env.obs_dim, 0))
+        unit_b = np.zeros((n, 0))
+        low = _stack([np.asarray(s.features.low, dtype=float) for s in studies])
+        high = _stack([np.asarray(s.features.high, dtype=float) for s in studies])
+        count = _stack([np.asarray(s.features.bins) for s in studies], dtype=np.int64)
+    activation = np.array([a.activation_code for a in agents], dtype=np.int64)
+    rule = np.array([RULE_CODE[s.learner.rule] for s in studies], dtype=np.int64)
+    alpha = np.array([s.learner.alpha for s in studies])
+    gamma = np.array([s.learner.gamma for s in studies])
+    encoded = [schedules.encode(s.exploration.epsilon) for s in studies]
+    eps_kind = np.array([k for k, _ in encoded], dtype=np.int64)
+    eps_params = _stack([p for _, p in encoded])
+    w = _stack([a.w for a in agents])
+    rng = _stack([a.rng for a in agents], dtype=np.uint64)
+
+    total = int((n_train + n_test).max())
+    ret = np.full((n, total), np.nan)
+    length = np.zeros((n, total), dtype=np.int64)
+    eps_out = np.full((n, total), np.nan)
+    diverged_at = np.full(n, -1, dtype=np.int64)
+    step = max(1, -(-total // chunks))
+    with numba.parallel_chunksize(1):  # agents differ in cost: hand them out one at a time
+        for start in range(0, total, step):
+            stop = min(total, start + step)
+            kernel.run_population(
+                start, stop, n_train, n_test, max_steps,
+                env.kind, env_params, env.obs_dim,
+                feat_kind, unit_W, unit_b, activation, low, high, count,
+                learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+                w, rng, ret, length, eps_out, diverged_at,
+            )  # fmt: skip
+            if progress is not None:
+                finished = np.clip(np.minimum(stop, n_train + n_test) - start, 0, None)
+                progress(int(finished.sum()), int(length[:, start:stop].sum()))
+    for k, agent in enumerate(agents):
+        agent.w[...] = w[k]
+        agent.rng[...] = rng[k]
+    width = log.returns.shape[1]
+    log.returns[rows, :total] = ret[:, :width]
+    log.lengths[rows, :total] = length[:, :width]
+    log.epsilons[rows, :total] = eps_out[:, :width]
+    log.diverged_at[rows] = diverged_at
+    log.steps += int(length.sum())

@@ -1,0 +1,149 @@
+"""The compiled population loop: every agent of a study, stepped in numba.
+
+One call runs episodes ``[ep_start, ep_stop)`` of all N agents in parallel
+(``prange`` over agents).  Agents are independent: each has its own weights,
+hyper-parameters and random stream, so the result does not depend on the
+number of threads or on how agents are scheduled.  Episode indices count the
+training episodes first (``0 … n_train−1``) and then the greedy test episodes.
+
+Per agent and step (Q-learning, S&B §6.5)::
+
+    R, S' ← env.step(A)
+    δ ← R + γ max_a q(S', a) − q(S, A)        (no γ-term if S' is terminal)
+    w_A ← w_A + α δ x(S)                      (tabular: Q(S, A) += α δ)
+    A ← ε-greedy(q(S', ·))                    (with the updated weights)
+
+SARSA picks ``A'`` ε-greedily before the update and bootstraps on ``q(S', A')``.
+An agent whose TD error stops being finite has diverged: it is stopped and the
+episode index is reported in ``diverged_at``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from tdlab.envs.compiled import MAX_STATE_DIM, env_reset, env_step
+from tdlab.exploration.schedules import epsilon_at
+from tdlab.features import bins, random_units
+from tdlab.learners.td import (
+    SARSA,
+    bootstrap_value,
+    epsilon_greedy,
+    linear_update,
+    linear_value,
+    tabular_update,
+    td_error,
+)
+
+#: Feature kinds of the compiled engine.
+FEATURES_RANDOM_UNITS = 0  # dense x(s) for the linear learner
+FEATURES_BINS = 1  # one table index for the tabular learner
+
+#: Learner kinds of the compiled engine.
+LINEAR = 0
+TABULAR = 1
+
+
+@njit(cache=True)
+def _featurize(feat_kind, obs, W, b, activation, low, high, count, x):
+    """Dense features into ``x`` (returns 0) or the table index of ``obs``."""
+    if feat_kind == FEATURES_RANDOM_UNITS:
+        random_units.compute(obs, W, b, activation, x)
+        return 0
+    return bins.bin_index(obs, low, high, count)
+
+
+@njit(cache=True)
+def _value(learner_kind, w, a, x, s):
+    """q(s, a) for the linear (``x``) or tabular (index ``s``) learner."""
+    if learner_kind == TABULAR:
+        return w[a, s]
+    return linear_value(w, a, x)
+
+
+@njit(cache=True)
+def _values(learner_kind, w, x, s, q):
+    for a in range(w.shape[0]):
+        q[a] = _value(learner_kind, w, a, x, s)
+
+
+@njit(cache=True)
+def run_agent(
+    ep_start, ep_stop, n_train, n_test, max_steps,
+    env_kind, env_params, obs_dim,
+    feat_kind, W, b, activation, low, high, count,
+    learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+    w, rng, ret, length, eps_out,
+):  # fmt: skip
+    """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1."""
+    n_actions = w.shape[0]
+    n_dense = w.shape[1] if learner_kind == LINEAR else 1
+    state = np.zeros(MAX_STATE_DIM)
+    obs = np.zeros(obs_dim)
+    x = np.zeros(n_dense)
+    x_next = np.zeros(n_dense)
+    q = np.zeros(n_actions)
+    q_next = np.zeros(n_actions)
+    for e in range(ep_start, min(ep_stop, n_train + n_test)):
+        training = e < n_train
+        epsilon = epsilon_at(eps_kind, eps_params, e) if training else 0.0
+        env_reset(env_kind, env_params, state, obs, rng)
+        s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
+        _values(learner_kind, w, x, s, q)
+        a = epsilon_greedy(q, epsilon, rng)
+        G = 0.0
+        t = 0
+        while True:
+            reward, terminated = env_step(env_kind, env_params, state, a, obs)
+            t += 1
+            G += reward
+            truncated = (not terminated) and t >= max_steps
+            s_next = _featurize(feat_kind, obs, W, b, activation, low, high, count, x_next)
+            _values(learner_kind, w, x_next, s_next, q_next)
+            a_next = 0
+            if training:
+                if rule == SARSA and not terminated:
+                    a_next = epsilon_greedy(q_next, epsilon, rng)
+                delta = td_error(reward, gamma, q[a], bootstrap_value(rule, q_next, a_next), terminated)
+                if not np.isfinite(delta):
+                    return e
+                if learner_kind == TABULAR:
+                    tabular_update(w, a, s, alpha, delta)
+                else:
+                    linear_update(w, a, x, alpha, delta)
+                # Only w_a moved: refresh q(S', a) with the updated weights.
+                q_next[a] = _value(learner_kind, w, a, x_next, s_next)
+            if terminated or truncated:
+                break
+            x, x_next = x_next, x
+            q, q_next = q_next, q
+            s = s_next
+            if not (training and rule == SARSA):
+                a_next = epsilon_greedy(q, epsilon, rng)
+            a = a_next
+        ret[e] = G
+        length[e] = t
+        eps_out[e] = epsilon
+    return -1
+
+
+@njit(parallel=True, cache=True)
+def run_population(
+    ep_start, ep_stop, n_train, n_test, max_steps,
+    env_kind, env_params, obs_dim,
+    feat_kind, W, b, activation, low, high, count,
+    learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+    w, rng, ret, length, eps_out, diverged_at,
+):  # fmt: skip
+    """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent)."""
+    for i in prange(w.shape[0]):
+        if diverged_at[i] >= 0:
+            continue
+        diverged_at[i] = run_agent(
+            ep_start, ep_stop, n_train[i], n_test[i], max_steps[i],
+            env_kind, env_params[i], obs_dim,
+            feat_kind, W[i], b[i], activation[i], low[i], high[i], count[i],
+            learner_kind, rule[i], alpha[i], gamma[i], eps_kind[i], eps_params[i],
+            w[i], rng[i], ret[i], length[i], eps_out[i],
+        )  # fmt: skip

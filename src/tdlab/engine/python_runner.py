@@ -1,0 +1,120 @@
+"""The python path: any Gymnasium environment, stepped one agent at a time.
+
+Slower than the compiled engine but general: any registered environment with a
+Box or Discrete observation space and a Discrete action space.  The learners,
+ε-greedy and random streams are the same compiled functions the engine uses
+(:mod:`tdlab.learners.td`), so the arithmetic of an update is identical.  The
+environment draws its own randomness from a seed derived from the agent's
+stream (``env.reset(seed=…)`` on the first episode).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.engine.compiled_runner import Progress
+from tdlab.engine.random import env_seed
+from tdlab.exploration.schedules import encode, epsilon_at
+from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
+from tdlab.features import bins, random_units
+from tdlab.learners import td
+
+
+def make_env(study, render_mode: str | None = None) -> gym.Env:
+    """``gymnasium.make`` of a study's env, with its step cap and keyword arguments."""
+    kwargs = dict(study.env.kwargs)
+    if study.env.max_episode_steps is not None:
+        kwargs["max_episode_steps"] = study.env.max_episode_steps
+    return gym.make(study.env.id, render_mode=render_mode, **kwargs)
+
+
+class Featurizer:
+    """Observation → dense features (linear learner) or a table index (tabular)."""
+
+    def __init__(self, agent: Agent):
+        self.features = agent.study.features
+        self.agent = agent
+        self.unit_WT = np.ascontiguousarray(agent.unit_W.T)
+
+    def __call__(self, obs, x: np.ndarray) -> int:
+        f = self.features
+        if isinstance(f, DiscreteFeatures):
+            return int(obs)
+        obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+        if isinstance(f, RandomUnitsFeatures):
+            random_units.compute(obs, self.unit_WT, self.agent.unit_b, self.agent.activation_code, x)
+            return 0
+        assert isinstance(f, BinsFeatures)
+        return bins.bin_index(obs, np.asarray(f.low, float), np.asarray(f.high, float), np.asarray(f.bins, np.int64))
+
+
+def _values(linear: bool, w, x, s, q) -> None:
+    if linear:
+        td.linear_q(w, x, q)
+    else:
+        td.tabular_q(w, s, q)
+
+
+def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress | None = None) -> None:
+    """Train then test one agent on its Gymnasium environment; fill ``log`` row ``row``."""
+    study = agent.study
+    env = make_env(study)
+    featurize = Featurizer(agent)
+    linear = study.learner.kind == "linear"
+    rule = td.RULE_CODE[study.learner.rule]
+    alpha, gamma = study.learner.alpha, study.learner.gamma
+    eps_kind, eps_params = encode(study.exploration.epsilon)
+    w, rng = agent.w, agent.rng
+    n_dense = w.shape[1] if linear else 1
+    x, x_next = np.zeros(n_dense), np.zeros(n_dense)
+    q, q_next = np.zeros(agent.n_actions), np.zeros(agent.n_actions)
+    seed: int | None = env_seed(study.seed, agent.seed_index)
+    try:
+        for e in range(study.episodes + study.test_episodes):
+            training = e < study.episodes
+            epsilon = float(epsilon_at(eps_kind, eps_params, e)) if training else 0.0
+            obs, _ = env.reset(seed=seed)
+            seed = None
+            s = featurize(obs, x)
+            _values(linear, w, x, s, q)
+            a = td.epsilon_greedy(q, epsilon, rng)
+            G, t = 0.0, 0
+            while True:
+                obs, reward, terminated, truncated, _ = env.step(a)
+                reward = float(reward)
+                t += 1
+                G += reward
+                s_next = featurize(obs, x_next)
+                _values(linear, w, x_next, s_next, q_next)
+                a_next = 0
+                if training:
+                    if rule == td.SARSA and not terminated:
+                        a_next = td.epsilon_greedy(q_next, epsilon, rng)
+                    delta = td.td_error(reward, gamma, q[a], td.bootstrap_value(rule, q_next, a_next), terminated)
+                    if not np.isfinite(delta):
+                        log.diverged_at[row] = e
+                        return
+                    if linear:
+                        td.linear_update(w, a, x, alpha, delta)
+                        q_next[a] = td.linear_value(w, a, x_next)
+                    else:
+                        td.tabular_update(w, a, s, alpha, delta)
+                        q_next[a] = w[a, s_next]
+                if terminated or truncated:
+                    break
+                x, x_next = x_next, x
+                q, q_next = q_next, q
+                s = s_next
+                if not (training and rule == td.SARSA):
+                    a_next = td.epsilon_greedy(q, epsilon, rng)
+                a = a_next
+            log.returns[row, e] = G
+            log.lengths[row, e] = t
+            log.epsilons[row, e] = epsilon
+            log.steps += t
+            if progress is not None:
+                progress(1, t)
+    finally:
+        env.close()

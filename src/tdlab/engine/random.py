@@ -1,0 +1,83 @@
+"""Per-agent random streams.
+
+Every agent owns a random stream derived from ``(root seed, seed index)`` with
+NumPy's :class:`~numpy.random.SeedSequence`.  Keying the stream by the *seed
+index* (not by the agent's position in the population) means seed ``k`` of a
+configuration gives the same result whether it runs alone or inside a sweep,
+and different configurations are compared on common random numbers.
+
+Inside compiled code each agent draws from its own xoshiro256** generator
+(Blackman & Vigna), whose 256-bit state is a row of a ``uint64`` array, so the
+draws never depend on which thread runs the agent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Child streams of an agent's SeedSequence, by purpose.
+STREAM_INIT = 0  # parameter initialisation (random features, random Q0)
+STREAM_KERNEL = 1  # draws made while acting (env resets, exploration, ties)
+STREAM_ENV_SEED = 2  # the seed handed to a Gymnasium env on the python path
+
+
+def agent_seed_sequence(root_seed: int, seed_index: int) -> np.random.SeedSequence:
+    """The SeedSequence of seed ``seed_index`` of a study with root ``root_seed``."""
+    return np.random.SeedSequence(entropy=root_seed, spawn_key=(seed_index,))
+
+
+def child_sequence(root_seed: int, seed_index: int, stream: int) -> np.random.SeedSequence:
+    """One purpose-specific child stream of an agent (see ``STREAM_*``)."""
+    parent = agent_seed_sequence(root_seed, seed_index)
+    return np.random.SeedSequence(entropy=parent.entropy, spawn_key=parent.spawn_key + (stream,))
+
+
+def init_generator(root_seed: int, seed_index: int) -> np.random.Generator:
+    """NumPy generator for an agent's parameter initialisation."""
+    return np.random.Generator(np.random.PCG64(child_sequence(root_seed, seed_index, STREAM_INIT)))
+
+
+def kernel_state(root_seed: int, seed_index: int) -> np.ndarray:
+    """The 4-word xoshiro256** state of an agent's acting stream (never all zero)."""
+    state = child_sequence(root_seed, seed_index, STREAM_KERNEL).generate_state(4, np.uint64)
+    if not state.any():  # pragma: no cover - probability 2**-256
+        state[0] = np.uint64(1)
+    return state
+
+
+def env_seed(root_seed: int, seed_index: int) -> int:
+    """A 32-bit seed for a Gymnasium environment's first reset (python path)."""
+    return int(child_sequence(root_seed, seed_index, STREAM_ENV_SEED).generate_state(1, np.uint32)[0])
+
+
+@njit(cache=True, inline="always")
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@njit(cache=True)
+def next_u64(s):
+    """Advance the xoshiro256** state ``s`` (uint64[4]) and return 64 random bits."""
+    result = _rotl(s[1] * np.uint64(5), 7) * np.uint64(9)
+    t = s[1] << np.uint64(17)
+    s[2] ^= s[0]
+    s[3] ^= s[1]
+    s[1] ^= s[2]
+    s[0] ^= s[3]
+    s[2] ^= t
+    s[3] = _rotl(s[3], 45)
+    return result
+
+
+@njit(cache=True)
+def uniform(s):
+    """A float64 uniform on [0, 1) with 53 random bits."""
+    return float(next_u64(s) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def integer(s, n):
+    """A uniform integer in ``[0, n)``."""
+    k = int(uniform(s) * n)
+    return k if k < n else n - 1

@@ -1,0 +1,77 @@
+"""The environments that have a compiled kernel, and the dispatch into them.
+
+Each kernel module (``cartpole``, …) defines ``reset``, ``step`` and
+``observe`` as numba functions over a float64 state vector and a float64
+parameter vector.  :data:`COMPILED_ENVS` maps Gymnasium ids onto them; an id not
+listed here runs on the python path through Gymnasium itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numba import njit
+
+from tdlab.envs import cartpole
+
+CARTPOLE = 0
+
+#: Largest state vector of any kernel (the engine allocates this much per agent).
+MAX_STATE_DIM = 8
+
+
+@dataclass(frozen=True)
+class CompiledEnv:
+    """What the engine needs to know about a kernel registered under a Gymnasium id."""
+
+    kind: int
+    obs_dim: int
+    n_actions: int
+    default_max_episode_steps: int
+    make_params: Callable[..., np.ndarray]
+    #: Keyword arguments accepted in ``env:`` (those of the Gymnasium class).
+    kwargs: tuple[str, ...]
+
+    def params(self, env_id: str, kwargs: dict) -> np.ndarray:
+        """The kernel's parameter vector; unknown keyword arguments are refused."""
+        from tdlab.errors import UserError
+
+        for key in kwargs:
+            if key not in self.kwargs:
+                accepted = ", ".join(self.kwargs) or "none"
+                raise UserError(f"env.{key}: {env_id} takes no keyword '{key}' (accepted: {accepted})")
+        return self.make_params(**kwargs)
+
+
+_CARTPOLE = dict(
+    kind=CARTPOLE,
+    obs_dim=cartpole.OBS_DIM,
+    n_actions=cartpole.N_ACTIONS,
+    make_params=cartpole.make_params,
+    kwargs=("sutton_barto_reward",),
+)
+
+COMPILED_ENVS: dict[str, CompiledEnv] = {
+    "CartPole-v0": CompiledEnv(default_max_episode_steps=200, **_CARTPOLE),
+    "CartPole-v1": CompiledEnv(default_max_episode_steps=500, **_CARTPOLE),
+}
+
+
+@njit(cache=True)
+def env_reset(kind, params, state, obs, rng):
+    """Draw a start state of kernel ``kind`` and write its observation."""
+    if kind == CARTPOLE:
+        cartpole.reset(params, state, rng)
+        cartpole.observe(state, obs)
+
+
+@njit(cache=True)
+def env_step(kind, params, state, action, obs):
+    """One step of kernel ``kind``: update state and observation, return ``(reward, terminated)``."""
+    if kind == CARTPOLE:
+        reward, terminated = cartpole.step(params, state, action)
+        cartpole.observe(state, obs)
+        return reward, terminated
+    return 0.0, True

@@ -1,0 +1,187 @@
+"""The study schema: what a study YAML file may say, validated with pydantic.
+
+A study has these top-level keys (they are the user interface; keep the names):
+
+| key            | meaning                                                          |
+|----------------|------------------------------------------------------------------|
+| name           | the study's name                                                 |
+| description    | one line shown by ``tdlab presets``                              |
+| env            | ``id`` (a Gymnasium id), ``max_episode_steps``, env keyword args  |
+| features       | ``kind`` (random_units, bins, discrete) and its settings         |
+| learner        | ``kind`` (linear, tabular), ``rule``, ``alpha``, ``gamma``, ``q_init`` |
+| exploration    | ``epsilon``: a number or a schedule                               |
+| episodes       | training episodes per agent                                      |
+| seeds          | agents (seeds) per configuration                                 |
+| seed           | the root seed every agent's random stream derives from           |
+| test_episodes  | greedy (ε = 0) episodes after training, without learning         |
+| grid           | dotted key → list of values; the cross product are configurations |
+| cases          | a list of configurations (dotted key → value, optional ``label``), crossed with ``grid`` |
+| plots          | optional hints for the figures (which key to colour, facet, …)   |
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from tdlab.features.random_units import ACTIVATIONS
+
+
+class Strict(BaseModel):
+    """A model that refuses unknown keys and never coerces across types silently."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+
+
+class ConstantSchedule(Strict):
+    """ε_k = value."""
+
+    kind: Literal["constant"]
+    value: Probability
+
+
+class ExponentialSchedule(Strict):
+    """ε_k = max(min, init · factor^k)."""
+
+    kind: Literal["exponential"]
+    init: Probability
+    factor: Annotated[float, Field(gt=0.0, le=1.0)]
+    min: Probability = 0.0
+
+
+class GlieSchedule(Strict):
+    """ε_k = b / (b + k): greedy in the limit with infinite exploration."""
+
+    kind: Literal["glie"]
+    b: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+
+Schedule = Annotated[Union[ConstantSchedule, ExponentialSchedule, GlieSchedule], Field(discriminator="kind")]
+
+
+class Exploration(Strict):
+    """ε-greedy behaviour during training (the test phase is always greedy)."""
+
+    epsilon: Union[Probability, Schedule] = 0.1
+
+    @field_validator("epsilon", mode="after")
+    @classmethod
+    def _as_schedule(cls, value):
+        if isinstance(value, (int, float)):
+            return ConstantSchedule(kind="constant", value=float(value))
+        return value
+
+
+class EnvSpec(BaseModel):
+    """A Gymnasium environment id, its step cap, and its keyword arguments."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    id: str
+    max_episode_steps: Annotated[int, Field(ge=1)] | None = None
+
+    @property
+    def kwargs(self) -> dict[str, Any]:
+        """The keyword arguments for the environment (everything but id and the cap)."""
+        return dict(self.model_extra or {})
+
+
+class RandomUnitsFeatures(Strict):
+    """Groups of random units ``f(W_k s + b_k)``, ``W_k ~ sqrt(2 scale_k) N(0,1)``."""
+
+    kind: Literal["random_units"]
+    scales: list[Annotated[float, Field(gt=0.0, allow_inf_nan=False)]] = [5.0, 2.0, 1.0, 0.5]
+    units_per_scale: Annotated[int, Field(ge=1)] = 100
+    activation: Literal[ACTIVATIONS] = "cos"  # type: ignore[valid-type]
+
+    @property
+    def n_features(self) -> int:
+        return len(self.scales) * self.units_per_scale
+
+
+class BinsFeatures(Strict):
+    """An equal-width grid over the observation; values outside the bounds are clipped."""
+
+    kind: Literal["bins"]
+    bins: list[Annotated[int, Field(ge=1)]]
+    low: list[float]
+    high: list[float]
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if not (len(self.bins) == len(self.low) == len(self.high)):
+            raise ValueError(
+                f"bins, low and high need one entry per observation dimension "
+                f"(got {len(self.bins)}, {len(self.low)}, {len(self.high)})"
+            )
+        for j, (lo, hi) in enumerate(zip(self.low, self.high)):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"dimension {j}: need finite low < high (got low={lo}, high={hi})")
+        return self
+
+    @property
+    def n_states(self) -> int:
+        return math.prod(self.bins)
+
+
+class DiscreteFeatures(Strict):
+    """A Discrete observation used directly as the table index."""
+
+    kind: Literal["discrete"]
+
+
+Features = Annotated[Union[RandomUnitsFeatures, BinsFeatures, DiscreteFeatures], Field(discriminator="kind")]
+
+
+class Learner(Strict):
+    """The value function and its TD rule."""
+
+    kind: Literal["linear", "tabular"]
+    rule: Literal["q_learning", "sarsa"] = "q_learning"
+    alpha: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    gamma: Probability
+    q_init: Annotated[float, Field(allow_inf_nan=False)] = 0.0
+
+
+class Study(Strict):
+    """One configuration of a study after its grid and cases are expanded (or the study itself)."""
+
+    name: str
+    description: str = ""
+    env: EnvSpec
+    features: Features
+    learner: Learner
+    exploration: Exploration = Exploration()
+    episodes: Annotated[int, Field(ge=1)]
+    seeds: Annotated[int, Field(ge=1)] = 10
+    seed: Annotated[int, Field(ge=0)] = 0
+    test_episodes: Annotated[int, Field(ge=0)] = 0
+    grid: dict[str, list[Any]] = {}
+    cases: list[dict[str, Any]] = []
+    plots: dict[str, Any] = {}
+
+    @model_validator(mode="after")
+    def _learner_matches_features(self):
+        kind = self.features.kind
+        if self.learner.kind == "linear" and kind != "random_units":
+            raise ValueError(f"learner.kind: linear needs dense features (features.kind random_units), got {kind!r}")
+        if self.learner.kind == "tabular" and kind == "random_units":
+            raise ValueError("learner.kind: tabular needs a table index (features.kind bins or discrete), got 'random_units'")
+        if self.learner.kind == "linear" and self.learner.q_init != 0.0:
+            raise ValueError(
+                f"learner.q_init: the linear learner starts from w = 0, so q_init must be 0 (got {self.learner.q_init})"
+            )
+        return self
+
+    @field_validator("grid", mode="after")
+    @classmethod
+    def _grid_lists_not_empty(cls, grid):
+        for key, values in grid.items():
+            if not values:
+                raise ValueError(f"grid.{key}: needs at least one value")
+        return grid

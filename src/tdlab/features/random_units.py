@@ -1,0 +1,52 @@
+"""Random-unit features ("MLP-like" random Fourier features) for linear Q-learning.
+
+``x(s)`` concatenates G groups of U units.  Group k has weights
+``W_k = sqrt(2 γ_k) · N(0, 1)`` (U × D) and offsets ``b_k ~ Uniform(0, 2π)`` (U),
+and unit i of group k is ``f(W_k[i] · s + b_k[i])``.  With ``f = cos`` one group is
+scikit-learn's ``RBFSampler(gamma=γ_k)`` without its constant factor
+``sqrt(2 / U)``: the factor is left out so that the SGD step size ``α`` has the
+same meaning as in the study (‖x‖² ≈ G·U/2 for cos units).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+ACTIVATIONS = ("cos", "sigmoid", "tanh")
+ACTIVATION_CODE = {name: code for code, name in enumerate(ACTIVATIONS)}
+
+
+def draw_units(rng: np.random.Generator, scales, units_per_scale: int, obs_dim: int):
+    """Draw ``(W, b)`` for all groups: W is (G·U, D), b is (G·U,)."""
+    weights, offsets = [], []
+    for scale in scales:
+        weights.append(np.sqrt(2.0 * scale) * rng.standard_normal((units_per_scale, obs_dim)))
+        offsets.append(rng.uniform(0.0, 2.0 * np.pi, size=units_per_scale))
+    return np.concatenate(weights), np.concatenate(offsets)
+
+
+@njit(cache=True)
+def compute(obs, WT, b, activation, x):
+    """Write ``x = f(W obs + b)`` in place; ``WT`` is ``W`` transposed (D × units), C-contiguous.
+
+    The transposed layout lets the compiler vectorise over units; the sum over
+    observation dimensions runs in index order either way, so it is exact.
+    ``activation`` is an ``ACTIVATION_CODE``.
+    """
+    obs_dim, n_units = WT.shape
+    for i in range(n_units):
+        x[i] = b[i]
+    for j in range(obs_dim):
+        s_j = obs[j]
+        for i in range(n_units):
+            x[i] += WT[j, i] * s_j
+    if activation == 0:
+        for i in range(n_units):
+            x[i] = np.cos(x[i])
+    elif activation == 1:
+        for i in range(n_units):
+            x[i] = 1.0 / (1.0 + np.exp(-x[i]))
+    else:
+        for i in range(n_units):
+            x[i] = np.tanh(x[i])

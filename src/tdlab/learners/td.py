@@ -1,0 +1,117 @@
+"""The temporal-difference updates, written once for both engines.
+
+Notation of Sutton & Barto (2018): the TD error of a transition
+``(S, A, R, S')`` is ``δ = R + γ·v' − q(S, A)`` where the bootstrap value ``v'``
+is ``max_a q(S', a)`` for Q-learning and ``q(S', A')`` for SARSA.  A terminal
+transition (the MDP ended) does not bootstrap: ``δ = R − q(S, A)``.  A time-limit
+truncation is not terminal, so it bootstraps as usual.
+
+Linear value function: ``q(s, a) = x(s)ᵀ w_a`` and the semi-gradient step
+``w_a ← w_a + α δ x(s)`` (S&B eq. 10.2 with ``∇q = x``).  Tabular: the same step
+with a one-hot ``x``, i.e. ``Q(s, a) ← Q(s, a) + α δ``.
+
+These functions are compiled with numba; the python path calls them directly,
+so both engines apply the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from tdlab.engine.random import integer, uniform
+
+Q_LEARNING = 0
+SARSA = 1
+RULES = ("q_learning", "sarsa")
+RULE_CODE = {name: code for code, name in enumerate(RULES)}
+
+
+@njit(cache=True)
+def td_error(reward, gamma, q_sa, v_next, terminated):
+    """δ = R + γ v' − q(S, A), without the γ v' term on a terminal transition."""
+    if terminated:
+        return reward - q_sa
+    return reward + gamma * v_next - q_sa
+
+
+#: The dot product may be re-associated (vectorised); NaN and inf stay visible,
+#: so divergence is still detected.  Both engines call the same function.
+DOT_FASTMATH = {"reassoc", "nsz", "contract"}
+
+
+@njit(cache=True, fastmath=DOT_FASTMATH)
+def linear_value(w, a, x):
+    """``q(s, a) = x(s)ᵀ w[a]`` (vectorised sum; the same code in both engines)."""
+    total = 0.0
+    for i in range(x.shape[0]):
+        total += w[a, i] * x[i]
+    return total
+
+
+@njit(cache=True)
+def linear_q(w, x, q):
+    """Write ``q[a] = x ᵀ w[a]`` for every action ``a``."""
+    for a in range(w.shape[0]):
+        q[a] = linear_value(w, a, x)
+
+
+@njit(cache=True)
+def linear_update(w, action, x, alpha, delta):
+    """Semi-gradient step ``w[action] += α δ x``."""
+    step = alpha * delta
+    for i in range(x.shape[0]):
+        w[action, i] += step * x[i]
+
+
+@njit(cache=True)
+def tabular_q(w, state_index, q):
+    """Write ``q[a] = Q(s, a)``; the table is stored action-major as ``w[a, s]``."""
+    for a in range(w.shape[0]):
+        q[a] = w[a, state_index]
+
+
+@njit(cache=True)
+def tabular_update(w, action, state_index, alpha, delta):
+    """``Q(s, a) += α δ``."""
+    w[action, state_index] += alpha * delta
+
+
+@njit(cache=True)
+def greedy(q, rng):
+    """An action of largest ``q``; ties are broken uniformly at random."""
+    best = q[0]
+    n_best = 1
+    for a in range(1, q.shape[0]):
+        if q[a] > best:
+            best = q[a]
+            n_best = 1
+        elif q[a] == best:
+            n_best += 1
+    if n_best == 1:
+        for a in range(q.shape[0]):
+            if q[a] == best:
+                return a
+    pick = integer(rng, n_best)
+    for a in range(q.shape[0]):
+        if q[a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return 0
+
+
+@njit(cache=True)
+def epsilon_greedy(q, epsilon, rng):
+    """With probability ε a uniformly random action, otherwise :func:`greedy`."""
+    if epsilon > 0.0 and uniform(rng) < epsilon:
+        return integer(rng, q.shape[0])
+    return greedy(q, rng)
+
+
+@njit(cache=True)
+def bootstrap_value(rule, q_next, next_action):
+    """v' of the rule: ``max q(S', ·)`` (Q-learning) or ``q(S', A')`` (SARSA)."""
+    if rule == SARSA:
+        return q_next[next_action]
+    return np.max(q_next)

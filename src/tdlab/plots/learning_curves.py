@@ -1,0 +1,118 @@
+"""Learning curves: return per training episode, mean over seeds with a 95% band.
+
+One panel per (row key, column key) value pair, one line per hue value, so the
+effect of each varied setting can be read at a glance.  A seed that diverged
+is never drawn as a curve: the legend says how many seeds diverged, and a
+configuration whose seeds all diverged is listed with no line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from tdlab.plots.style import facet_keys, plt, save, short
+from tdlab.results.stats import bootstrap_ci
+
+MAX_POINTS = 300  # the band is computed at most at this many episodes
+
+
+def smoothing_window(n_episodes: int) -> int:
+    """Light smoothing: a rolling mean over ~2% of the episodes (odd, at least 1)."""
+    return max(1, int(n_episodes * 0.02) | 1)
+
+
+def curve(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(episodes, mean, low, high) of smoothed per-seed curves ``returns`` (seeds × episodes)."""
+    n = returns.shape[1]
+    window = smoothing_window(n)
+    smooth = pd.DataFrame(returns.T).rolling(window, min_periods=1).mean().to_numpy().T
+    idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
+    low, high = bootstrap_ci(smooth[:, idx])
+    return idx, smooth[:, idx].mean(axis=0), low, high
+
+
+def _varying(agents: pd.DataFrame, keys: list[str]) -> dict[str, list]:
+    return {k: list(dict.fromkeys(agents[k].tolist())) for k in keys}
+
+
+def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, hints: dict | None = None,
+                         title: str = "") -> Path:
+    hints = hints or {}
+    key_cols = [c for c in agents.columns if c not in ("agent", "seed", "config", "label", "diverged_episode")]
+    varying = _varying(agents, key_cols)
+    row_key, col_key, hue_keys = facet_keys(varying, hints)
+    row_values = varying[row_key] if row_key else [None]
+    col_values = varying[col_key] if col_key else [None]
+    fig, axes = plt.subplots(len(row_values), len(col_values), squeeze=False, sharex=True, sharey=True,
+                             figsize=(4.2 * len(col_values) + 1.5, 3.0 * len(row_values) + 0.6))
+    train = episodes[episodes["phase"] == "train"]
+    configs = agents.drop_duplicates("config")
+    hue_values = list(dict.fromkeys(tuple(r) for r in configs[hue_keys].itertuples(index=False))) if hue_keys else [()]
+    colours = plt.get_cmap("viridis" if len(hue_values) > 6 else "tab10")
+    for r, rv in enumerate(row_values):
+        for c, cv in enumerate(col_values):
+            ax = axes[r][c]
+            mask = np.ones(len(configs), dtype=bool)
+            if row_key:
+                mask &= (configs[row_key] == rv).to_numpy()
+            if col_key:
+                mask &= (configs[col_key] == cv).to_numpy()
+            for _, config in configs[mask].iterrows():
+                hue = tuple(config[k] for k in hue_keys)
+                colour = colours(hue_values.index(hue) / max(1, len(hue_values) - 1) if len(hue_values) > 6
+                                 else hue_values.index(hue) % 10)
+                members = agents[agents["config"] == config["config"]]
+                healthy = members[members["diverged_episode"].isna()]
+                n_div = len(members) - len(healthy)
+                name = ", ".join(f"{short(k)}={v}" for k, v in zip(hue_keys, hue)) or str(config["label"])
+                if n_div:
+                    name += f" — {n_div}/{len(members)} seeds diverged"
+                if healthy.empty:
+                    ax.plot([], [], linestyle="none", marker="x", color=colour, label=name)
+                    continue
+                mine = train[train["agent"].isin(healthy["agent"])]
+                table = mine.pivot(index="agent", columns="episode", values="return").to_numpy()
+                x, mean, low, high = curve(table)
+                ax.plot(x, mean, color=colour, lw=1.4, label=name)
+                ax.fill_between(x, low, high, color=colour, alpha=0.2, lw=0)
+            heading = [f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k]
+            ax.set_title(", ".join(heading), fontsize=9)
+            ax.grid(alpha=0.3)
+            if r == len(row_values) - 1:
+                ax.set_xlabel("training episode")
+            if c == 0:
+                ax.set_ylabel("return")
+            ax.legend(fontsize=7, loc="best")
+    n_seeds = agents.groupby("config").size().max()
+    fig.suptitle(f"{title} — mean return over {n_seeds} seeds, 95% bootstrap band "
+                 f"(rolling mean over {smoothing_window(int(train['episode'].max()) + 1)} episodes)", fontsize=10)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Path:
+    """Final training return (and test return) of every configuration with its 95% CI."""
+    labels = summary["label"].astype(str).tolist()
+    y = np.arange(len(labels))
+    fig, ax = plt.subplots(figsize=(7.5, 0.28 * len(labels) + 1.4))
+    mean = summary["final_return_mean"].to_numpy(float)
+    err = np.vstack([mean - summary["final_return_ci_low"], summary["final_return_ci_high"] - mean])
+    ax.errorbar(mean, y, xerr=np.nan_to_num(err), fmt="o", ms=4, capsize=2, label="training (last 10%)")
+    if "test_return_mean" in summary:
+        t = summary["test_return_mean"].to_numpy(float)
+        t_err = np.vstack([t - summary["test_return_ci_low"], summary["test_return_ci_high"] - t])
+        ax.errorbar(t, y + 0.25, xerr=np.nan_to_num(t_err), fmt="s", ms=3, capsize=2, label="greedy test")
+    for yi, (m, d) in enumerate(zip(mean, summary["diverged"])):
+        if d:
+            ax.annotate(f"{d} diverged", (0 if np.isnan(m) else m, yi), fontsize=7, color="crimson",
+                        xytext=(6, -3), textcoords="offset points")
+    ax.set_yticks(y, labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("return (mean over seeds, 95% bootstrap CI)")
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    return save(fig, path)

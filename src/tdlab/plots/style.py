@@ -1,0 +1,44 @@
+"""Shared figure helpers: the non-interactive backend, facet layout, saving."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # figures are files; never open a window from a run
+import matplotlib.pyplot as plt  # noqa: E402
+
+DPI = 120
+
+
+def save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def facet_keys(varying: dict[str, list], hints: dict) -> tuple[str | None, str | None, list[str]]:
+    """Choose (row key, column key, hue keys) among the varying keys.
+
+    ``hints`` may name ``rows``, ``cols`` and ``hue``; otherwise the key with the
+    most values is the hue (lines in one panel), the next ones the rows and columns.
+    """
+    keys = [k for k, v in varying.items() if len(v) > 1]
+    rows = hints.get("rows") if hints.get("rows") in keys else None
+    cols = hints.get("cols") if hints.get("cols") in keys else None
+    hue = [hints["hue"]] if hints.get("hue") in keys else []
+    rest = sorted((k for k in keys if k not in (rows, cols, *hue)), key=lambda k: -len(varying[k]))
+    if not hue and rest:
+        hue = [rest.pop(0)]
+    if rows is None and rest:
+        rows = rest.pop(0)
+    if cols is None and rest:
+        cols = rest.pop(0)
+    return rows, cols, hue + rest
+
+
+def short(key: str) -> str:
+    """The last part of a dotted key: the name a legend shows."""
+    return key.rsplit(".", 1)[-1]

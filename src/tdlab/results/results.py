@@ -1,0 +1,64 @@
+"""The :class:`Results` of a study: tables, learned state, and the run folder."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from tdlab.results import rundir
+
+
+@dataclass
+class Results:
+    """What a study produced.
+
+    ``episodes`` has one row per agent and episode, ``agents`` one row per
+    agent, ``summary`` one row per configuration; ``config`` is the resolved
+    study (a plain mapping, rerunnable); ``learned`` maps ``"<agent>/<name>"``
+    to arrays (``w``: weights or Q-table, ``unit_W``/``unit_b``: random features);
+    ``run`` records how it ran (engine, steps, seconds).
+    """
+
+    config: dict
+    episodes: pd.DataFrame
+    agents: pd.DataFrame
+    summary: pd.DataFrame
+    learned: dict[str, np.ndarray] = field(default_factory=dict)
+    run: dict = field(default_factory=dict)
+
+    def save(self, directory: str | Path, force: bool = False, plots: bool = True) -> Path:
+        """Write the run folder (atomically) and, unless ``plots=False``, its figures."""
+        with rundir.staged_folder(directory, force) as stage:
+            (stage / rundir.CONFIG_FILE).write_text(yaml.safe_dump(self.config, sort_keys=False, allow_unicode=True))
+            self.episodes.to_parquet(stage / rundir.EPISODES_FILE, index=False)
+            self.agents.to_csv(stage / rundir.AGENTS_FILE, index=False)
+            self.summary.to_csv(stage / rundir.SUMMARY_FILE, index=False)
+            np.savez_compressed(stage / rundir.LEARNED_FILE, **self.learned)
+            (stage / rundir.RUN_FILE).write_text(json.dumps(self.run, indent=2))
+            if plots:
+                from tdlab.plots import plot_results
+
+                plot_results(self, stage / rundir.PLOTS_DIR)
+        return Path(directory)
+
+    @classmethod
+    def load(cls, directory: str | Path) -> "Results":
+        """Read a run folder written by :meth:`save` (no pickle anywhere)."""
+        path = rundir.require_run_folder(directory)
+        config = yaml.safe_load((path / rundir.CONFIG_FILE).read_text())
+        episodes = pd.read_parquet(path / rundir.EPISODES_FILE)
+        agents = pd.read_csv(path / rundir.AGENTS_FILE)
+        agents["diverged_episode"] = agents["diverged_episode"].astype("Int64")
+        summary_path = path / rundir.SUMMARY_FILE
+        summary = pd.read_csv(summary_path) if summary_path.is_file() else pd.DataFrame()
+        learned: dict[str, np.ndarray] = {}
+        if (path / rundir.LEARNED_FILE).is_file():
+            with np.load(path / rundir.LEARNED_FILE, allow_pickle=False) as data:
+                learned = {k: data[k] for k in data.files}
+        run = rundir.read_json(path / rundir.RUN_FILE)
+        return cls(config=config, episodes=episodes, agents=agents, summary=summary, learned=learned, run=run)

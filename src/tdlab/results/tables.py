@@ -1,0 +1,137 @@
+"""Turn an :class:`EpisodeLog` into the tables of a run folder.
+
+- ``episodes``: one row per agent and episode (``agent``, ``seed``, ``phase``,
+  ``episode``, ``return``, ``length``, ``epsilon``, ``case`` when the study has
+  cases, and one column per grid or case key, named by its dotted key).
+- ``agents``: one row per agent: its configuration, seed and, if it diverged,
+  the episode where its TD error stopped being finite.
+- ``summary``: one row per configuration (see :func:`summary_table`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.experiment.study import Configuration, readable
+from tdlab.results.stats import summarize
+
+#: Share of the last training episodes that measures final performance.
+FINAL_SHARE = 0.10
+
+
+def key_columns(configurations: list[Configuration]) -> list[str]:
+    """The dotted keys that the grid or the cases vary, in first-seen order."""
+    keys: list[str] = []
+    for c in configurations:
+        keys += [k for k in c.values if k not in keys]
+    return keys
+
+
+def column_values(configurations: list[Configuration]) -> dict[str, dict[int, object]]:
+    """Per key column, the readable value of each configuration.
+
+    A column whose values mix numbers and text (``epsilon: [0.1, {kind: glie, …}]``)
+    holds text throughout, so that it stores as one type.
+    """
+    columns: dict[str, dict[int, object]] = {}
+    for key in key_columns(configurations):
+        values = {c.index: readable(c.values.get(key)) for c in configurations}
+        kinds = {type(v) for v in values.values() if v is not None}
+        if len(kinds) > 1 and not kinds <= {int, float}:
+            values = {i: None if v is None else str(v) for i, v in values.items()}
+        columns[key] = values
+    return columns
+
+
+def _config_columns(configuration: Configuration, columns: dict[str, dict[int, object]], with_case: bool) -> dict:
+    row = {"config": configuration.index, "label": configuration.label}
+    if with_case:
+        row["case"] = configuration.case
+    for key, values in columns.items():
+        row[key] = values[configuration.index]
+    return row
+
+
+def agents_table(agents: list[Agent], configurations: list[Configuration], log: EpisodeLog) -> pd.DataFrame:
+    columns = column_values(configurations)
+    with_case = any(c.case is not None for c in configurations)
+    rows = []
+    for agent in agents:
+        d = int(log.diverged_at[agent.index])
+        rows.append({"agent": agent.index, "seed": agent.seed_index,
+                     **_config_columns(agent.configuration, columns, with_case),
+                     "diverged_episode": d if d >= 0 else pd.NA})
+    table = pd.DataFrame(rows)
+    table["diverged_episode"] = table["diverged_episode"].astype("Int64")
+    return table
+
+
+def episodes_table(agents: list[Agent], configurations: list[Configuration], log: EpisodeLog) -> pd.DataFrame:
+    columns = column_values(configurations)
+    with_case = any(c.case is not None for c in configurations)
+    frames = []
+    for agent in agents:
+        n_train, n_test = agent.study.episodes, agent.study.test_episodes
+        ran = np.isfinite(log.returns[agent.index, : n_train + n_test])
+        index = np.flatnonzero(ran)
+        frame = pd.DataFrame({
+            "agent": np.full(index.size, agent.index, dtype=np.int64),
+            "seed": np.full(index.size, agent.seed_index, dtype=np.int64),
+            "phase": pd.Categorical(np.where(index < n_train, "train", "test"), categories=["train", "test"]),
+            "episode": np.where(index < n_train, index, index - n_train).astype(np.int64),
+            "return": log.returns[agent.index, index],
+            "length": log.lengths[agent.index, index],
+            "epsilon": log.epsilons[agent.index, index],
+        })  # fmt: skip
+        extra = _config_columns(agent.configuration, columns, with_case)
+        for column, value in extra.items():
+            if column not in ("label",):
+                frame[column] = value
+        frames.append(frame)
+    table = pd.concat(frames, ignore_index=True)
+    order = ["agent", "config", "seed", "phase", "episode", "return", "length", "epsilon"]
+    order += [c for c in table.columns if c not in order]
+    return table[order]
+
+
+def final_window(n_train: int) -> int:
+    """How many last training episodes measure final performance (10%, at least 1)."""
+    return max(1, math.ceil(FINAL_SHARE * n_train))
+
+
+def summary_table(episodes: pd.DataFrame, agents: pd.DataFrame, study_episodes: dict[int, int]) -> pd.DataFrame:
+    """Per configuration: final training return (mean, 95% CI, IQM over seeds) and the test return.
+
+    The final return of a seed is its mean return over the last 10% of its
+    training episodes.  A seed that diverged has none and is left out of the
+    statistics; the ``diverged`` column counts such seeds.
+    """
+    train = episodes[episodes["phase"] == "train"]
+    n_train_of = agents["config"].map(study_episodes)
+    window_of = n_train_of.map(final_window)
+    first_final = pd.Series((n_train_of - window_of).to_numpy(), index=agents["agent"])
+    last = train[train["episode"].to_numpy() >= first_final.loc[train["agent"]].to_numpy()]
+    finals = last.groupby("agent")["return"].agg(["mean", "size"])
+    tests = episodes[episodes["phase"] == "test"].groupby("agent")["return"].mean()
+    key_cols = [c for c in agents.columns if c not in ("agent", "seed", "diverged_episode")]
+    rows = []
+    for config, members in agents.groupby("config", sort=True):
+        window = final_window(study_episodes[int(config)])
+        ids = members["agent"].to_numpy()
+        complete = finals.reindex(ids)
+        final_values = np.where(complete["size"].to_numpy() == window, complete["mean"].to_numpy(), np.nan)
+        test_values = tests.reindex(ids).to_numpy(dtype=float)
+        row = members.iloc[0][key_cols].to_dict()
+        row["seeds"] = len(members)
+        row["diverged"] = int(members["diverged_episode"].notna().sum())
+        row["final_window"] = window
+        row.update({f"final_return_{k}": v for k, v in summarize(final_values).items()})
+        if np.isfinite(test_values).any():
+            test_stats = summarize(test_values)
+            row.update({f"test_return_{k}": v for k, v in test_stats.items() if k in ("mean", "ci_low", "ci_high")})
+        rows.append(row)
+    return pd.DataFrame(rows)
