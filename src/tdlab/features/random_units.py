@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from tdlab.features.vector_cos import vector_cos
+
 ACTIVATIONS = ("cos", "sigmoid", "tanh")
 ACTIVATION_CODE = {name: code for code, name in enumerate(ACTIVATIONS)}
 
@@ -43,7 +45,7 @@ def compute(obs, WT, b, activation, x):
             x[i] += WT[j, i] * s_j
     if activation == 0:
         for i in range(n_units):
-            x[i] = np.cos(x[i])
+            x[i] = vector_cos(x[i])
     elif activation == 1:
         for i in range(n_units):
             x[i] = 1.0 / (1.0 + np.exp(-x[i]))
