@@ -25,7 +25,7 @@ from tdlab.errors import UserError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Value-based RL studies (tabular and linear Q-learning) run as compiled populations.")
-console = Console(stderr=True)
+console = Console(stderr=True, soft_wrap=True)
 out = Console()
 
 EXIT_BAD_INPUT = 2

@@ -138,28 +138,42 @@ def apply_overrides(data: dict, overrides: dict[str, Any]) -> dict:
 
 
 # ------------------------------------------------------------------ validation
-def _location(loc: Iterable, raw: Any) -> str:
-    """The dotted key of a pydantic error location, dropping union-branch tags."""
+def _location(loc: Iterable, raw: Any) -> tuple[str, int]:
+    """The dotted key of a pydantic error location, and how many of its parts the user wrote.
+
+    Union branches (``constrained-float``, ``tagged-union[…]``) and the tag of a
+    discriminated union (``random_units`` in ``features.random_units.activation``)
+    are pydantic's bookkeeping, not keys of the study, and are dropped.
+    """
     parts: list[str] = []
+    written = 0
     node = raw
+    tag_skipped = None
     for part in loc:
+        if isinstance(node, dict) and node.get("kind") == part and tag_skipped is not node:
+            tag_skipped = node  # the discriminator's tag, once per mapping (``bins`` is a tag and a key)
+            continue
         if isinstance(node, dict) and part in node:
             parts.append(str(part))
+            written += 1
             node = node[part]
         elif isinstance(node, list) and isinstance(part, int) and part < len(node):
             parts.append(str(part))
+            written += 1
             node = node[part]
-        elif isinstance(node, dict) and isinstance(part, str) and not part.startswith(("tagged-union", "function-")):
-            # A key that should be there (missing) or that is unknown.
-            if part in ("float", "int", "str", "bool") or "[" in part:
-                continue
-            parts.append(part)
+        elif isinstance(part, str) and ("-" in part or "[" in part or part in ("float", "int", "str", "bool")):
+            continue  # a union branch
+        else:
+            parts.append(str(part))  # a key that is missing or unknown
             node = None
-    return ".".join(parts) or "study"
+    return ".".join(parts), written
+
+
+_TYPE_ERRORS = {"float_type", "float_parsing", "int_type", "int_parsing", "model_attributes_type", "dict_type"}
 
 
 def _describe(error: dict, raw: dict) -> str:
-    where = _location(error["loc"], raw)
+    where, _ = _location(error["loc"], raw)
     kind = error["type"]
     if kind == "extra_forbidden":
         return f"{where}: unknown key"
@@ -168,6 +182,10 @@ def _describe(error: dict, raw: dict) -> str:
     message = error["msg"]
     if message.startswith("Value error, "):
         message = message[len("Value error, "):]
+    if not where:  # a check across keys: its message names them
+        return message
+    if kind == "value_error" and isinstance(error.get("input"), dict):
+        return f"{where}: {message}"
     return f"{where}: {message} (got {error.get('input')!r})"
 
 
@@ -177,10 +195,12 @@ def validate(raw: dict, context: str = "") -> Study:
         return Study.model_validate(raw)
     except ValidationError as exc:
         errors = exc.errors()
+        # A mapping given where a number *or* a schedule is allowed: the number branch's
+        # complaint ("should be a valid number") is noise; keep the schedule's.
+        relevant = [e for e in errors if not (e["type"] in _TYPE_ERRORS and isinstance(e.get("input"), dict))]
+        errors = relevant or errors
         # Prefer the error whose location goes deepest into what the user wrote.
-        best = max(errors, key=lambda e: len(_location(e["loc"], raw).split(".")))
-        if best["type"] == "union_tag_invalid" or best["type"] == "union_tag_not_found":
-            best = errors[0]
+        best = max(errors, key=lambda e: _location(e["loc"], raw)[1])
         raise UserError(context + _describe(best, raw)) from None
 
 
