@@ -60,7 +60,7 @@ def _format(mean: float, low: float | None = None, high: float | None = None) ->
 def print_summary(summary) -> None:
     """The end-of-run table: final return with 95% CI, IQM, test return, divergences."""
     table = Table(title="final performance per configuration (over seeds)", header_style="bold")
-    table.add_column("configuration")
+    table.add_column("configuration", overflow="fold", min_width=24)
     table.add_column("seeds", justify="right")
     table.add_column("return, last 10% (mean [95% CI])", justify="right")
     table.add_column("IQM", justify="right")

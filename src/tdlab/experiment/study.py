@@ -209,6 +209,10 @@ def readable(value: Any) -> Any:
     """A value as it should appear in a table column or a legend."""
     if isinstance(value, dict):
         kind = value.get("kind")
+        if kind == "exponential" and {"init", "factor"} <= set(value):
+            return f"exp {value['init']}×{value['factor']}^k, min {value.get('min', 0.0)}"
+        if kind == "glie" and "b" in value:
+            return f"glie b={value['b']}"
         args = ", ".join(f"{k}={v}" for k, v in value.items() if k != "kind")
         return f"{kind}({args})" if kind else args
     if isinstance(value, (list, tuple)):
