@@ -69,19 +69,19 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     eps_out = np.full((n, total), np.nan)
     diverged_at = np.full(n, -1, dtype=np.int64)
     step = max(1, -(-total // chunks))
-    with numba.parallel_chunksize(1):  # agents differ in cost: hand them out one at a time
-        for start in range(0, total, step):
-            stop = min(total, start + step)
-            kernel.run_population(
-                start, stop, n_train, n_test, max_steps,
-                env.kind, env_params, env.obs_dim,
-                feat_kind, unit_W, unit_b, activation, low, high, count,
-                learner_kind, rule, alpha, gamma, eps_kind, eps_params,
-                w, rng, ret, length, eps_out, diverged_at,
-            )  # fmt: skip
-            if progress is not None:
-                finished = np.clip(np.minimum(stop, n_train + n_test) - start, 0, None)
-                progress(int(finished.sum()), int(length[:, start:stop].sum()))
+    order = kernel.interleaved_order(n, numba.get_num_threads())
+    for start in range(0, total, step):
+        stop = min(total, start + step)
+        kernel.run_population(
+            start, stop, n_train, n_test, max_steps,
+            env.kind, env_params, env.obs_dim,
+            feat_kind, unit_W, unit_b, activation, low, high, count,
+            learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+            w, rng, ret, length, eps_out, diverged_at, order,
+        )  # fmt: skip
+        if progress is not None:
+            finished = np.clip(np.minimum(stop, n_train + n_test) - start, 0, None)
+            progress(int(finished.sum()), int(length[:, start:stop].sum()))
     for k, agent in enumerate(agents):
         agent.w[...] = w[k]
         agent.rng[...] = rng[k]

@@ -134,10 +134,16 @@ def run_population(
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
     learner_kind, rule, alpha, gamma, eps_kind, eps_params,
-    w, rng, ret, length, eps_out, diverged_at,
+    w, rng, ret, length, eps_out, diverged_at, order,
 ):  # fmt: skip
-    """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent)."""
-    for i in prange(w.shape[0]):
+    """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
+
+    ``prange`` hands each thread one contiguous block of iterations; ``order``
+    (see :func:`interleaved_order`) maps iteration k to an agent so that every
+    block holds a mix of configurations and the threads finish together.
+    """
+    for k in prange(order.shape[0]):
+        i = order[k]
         if diverged_at[i] >= 0:
             continue
         diverged_at[i] = run_agent(
@@ -147,3 +153,13 @@ def run_population(
             learner_kind, rule[i], alpha[i], gamma[i], eps_kind[i], eps_params[i],
             w[i], rng[i], ret[i], length[i], eps_out[i],
         )  # fmt: skip
+
+
+def interleaved_order(n_agents: int, n_threads: int) -> np.ndarray:
+    """Agents ``t, t+T, t+2T, …`` for thread block ``t``: a balanced static split.
+
+    Agents are configuration-major, and configurations differ in cost (a
+    learner that balances the pole runs 10× longer episodes); a contiguous split
+    would give one thread the cheap configurations and another the dear ones.
+    """
+    return np.concatenate([np.arange(t, n_agents, n_threads) for t in range(n_threads)]).astype(np.int64)
