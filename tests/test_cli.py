@@ -39,6 +39,7 @@ def test_run_writes_a_complete_run_folder_and_plot_redraws_it(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert "final performance" in result.stdout and str(out / "plots") in result.stdout
+    assert "episodes" in result.stderr and "agent-steps/s" in result.stderr  # the progress bar
     for name in ["config.yaml", "episodes.parquet", "summary.csv", "agents.csv", "learned.npz", "run.json",
                  "plots/learning_curves.png", "plots/final_returns.png"]:
         assert (out / name).is_file(), name
@@ -143,3 +144,17 @@ def test_the_installed_command_prints_no_traceback(tmp_path):
     assert result.returncode == 2
     assert "learner.gamma" in result.stderr and "7" in result.stderr
     assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_an_interrupted_run_leaves_no_folder_that_looks_complete(tmp_path, monkeypatch):
+    import tdlab.plots
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tdlab.plots, "plot_results", interrupt)  # interrupt while writing the folder
+    study = write_study(tmp_path / "study.yaml", tiny_linear_study(episodes=5, seeds=1))
+    result = runner.invoke(app, ["run", str(study), "--out", str(tmp_path / "run")])
+    assert result.exit_code == 130
+    assert "no run folder was written" in result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.yaml"]  # no target, no staging folder
