@@ -9,6 +9,7 @@ __version__ = "0.1.0"
 
 from tdlab import _compile_cache  # noqa: E402,F401  (before any kernel is defined)
 
+import tdlab.envs  # noqa: E402,F401  (registers tdlab's environments with Gymnasium)
 from tdlab.api import run  # noqa: E402
 from tdlab.errors import UserError  # noqa: E402
 from tdlab.experiment.study import preset_descriptions as presets  # noqa: E402

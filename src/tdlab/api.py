@@ -63,7 +63,10 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
     episodes = episodes_table(prepared.agents, prepared.configurations, log)
     summary = summary_table(episodes, agents, {c.index: c.study.episodes for c in prepared.configurations})
     learned: dict[str, np.ndarray] = {}
+    snapshots: dict[str, np.ndarray] = {}
     for agent in prepared.agents:
+        for label, w in agent.snapshots.items():
+            snapshots[f"{agent.index}/{label}"] = w
         learned[f"{agent.index}/w"] = agent.w
         if agent.unit_W.size:
             learned[f"{agent.index}/unit_W"] = agent.unit_W
@@ -80,8 +83,10 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "agent_steps": int(log.steps),
         "seconds": round(seconds, 3),
         "agent_steps_per_second": round(log.steps / seconds, 1) if seconds > 0 else None,
+        "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }
-    return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned, run=run_info)
+    return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned,
+                   snapshots=snapshots, run=run_info)
 
 
 def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[str, Any] | None = None,

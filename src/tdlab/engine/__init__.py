@@ -19,7 +19,7 @@ from tdlab.engine.compiled_runner import Progress, run_compiled
 from tdlab.engine.python_runner import make_env, run_agent_python
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.errors import UserError
-from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
+from tdlab.experiment.config import BinsFeatures, DiscreteFeatures
 from tdlab.experiment.study import Configuration
 
 Engine = Literal["auto", "compiled", "python"]
@@ -63,7 +63,7 @@ def _check_features(study, obs_dim: int, n_discrete: int | None) -> None:
 
 def uses_compiled(study, engine: Engine) -> bool:
     """Whether a configuration runs on the compiled engine (refusing an impossible request)."""
-    available = study.env.id in COMPILED_ENVS and isinstance(study.features, (RandomUnitsFeatures, BinsFeatures))
+    available = study.env.id in COMPILED_ENVS
     if engine == "compiled" and not available:
         raise UserError(f"--engine compiled: {study.env.id} has no compiled kernel; use --engine python or auto")
     return available and engine != "python"
@@ -81,7 +81,8 @@ def build_agents(configurations: list[Configuration], engine: Engine = "auto") -
         if on_kernel:
             spec = COMPILED_ENVS[study.env.id]
             spec.params(study.env.id, study.env.kwargs)  # refuse unknown keyword arguments now
-            obs_dim, n_actions, n_discrete = spec.obs_dim, spec.n_actions, None
+            n_discrete = spec.n_discrete(study.env.kwargs) if spec.n_discrete else None
+            obs_dim, n_actions = spec.obs_dim, spec.n_actions
         else:
             obs_dim, n_actions, n_discrete = _spaces(study)
         _check_features(study, obs_dim, n_discrete)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tdlab.engine.random import init_generator, kernel_state
-from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures
+from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures, UniformInit
 from tdlab.experiment.study import Configuration
 from tdlab.features.random_units import ACTIVATION_CODE, draw_units
 
@@ -31,6 +31,14 @@ class Agent:
     rng: np.ndarray  # xoshiro256** state of the acting stream
     unit_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     unit_b: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: Snapshot label → copy of ``w`` taken before that training episode.
+    snapshots: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def take_snapshots(self, episode: int, w: np.ndarray | None = None) -> None:
+        """Store ``w`` (default: the agent's own) under every snapshot label due at ``episode``."""
+        for label, due in self.study.snapshot_moments():
+            if due == episode:
+                self.snapshots[label] = np.array(self.w if w is None else w, copy=True)
 
     @property
     def study(self):
@@ -61,7 +69,12 @@ def make_agent(index: int, seed_index: int, configuration: Configuration, obs_di
         w = np.zeros((n_actions, features.n_features))
         return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
                      unit_W, unit_b)
-    w = np.full((n_actions, n_table_states(features, n_discrete)), study.learner.q_init, dtype=np.float64)
+    shape = (n_actions, n_table_states(features, n_discrete))
+    q_init = study.learner.q_init
+    if isinstance(q_init, UniformInit):
+        w = rng.uniform(q_init.low, q_init.high, size=shape)
+    else:
+        w = np.full(shape, q_init, dtype=np.float64)
     return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index))
 
 

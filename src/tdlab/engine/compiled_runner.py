@@ -46,13 +46,18 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         low = high = np.zeros((n, env.obs_dim))
         count = np.ones((n, env.obs_dim), dtype=np.int64)
     else:
-        assert isinstance(features, BinsFeatures)
-        feat_kind, learner_kind = kernel.FEATURES_BINS, kernel.TABULAR
+        learner_kind = kernel.TABULAR
         unit_W = np.zeros((n, env.obs_dim, 0))
         unit_b = np.zeros((n, 0))
-        low = _stack([np.asarray(s.features.low, dtype=float) for s in studies])
-        high = _stack([np.asarray(s.features.high, dtype=float) for s in studies])
-        count = _stack([np.asarray(s.features.bins) for s in studies], dtype=np.int64)
+        if isinstance(features, BinsFeatures):
+            feat_kind = kernel.FEATURES_BINS
+            low = _stack([np.asarray(s.features.low, dtype=float) for s in studies])
+            high = _stack([np.asarray(s.features.high, dtype=float) for s in studies])
+            count = _stack([np.asarray(s.features.bins) for s in studies], dtype=np.int64)
+        else:
+            feat_kind = kernel.FEATURES_DISCRETE
+            low = high = np.zeros((n, env.obs_dim))
+            count = np.ones((n, env.obs_dim), dtype=np.int64)
     activation = np.array([a.activation_code for a in agents], dtype=np.int64)
     rule = np.array([RULE_CODE[s.learner.rule] for s in studies], dtype=np.int64)
     alpha = np.array([s.learner.alpha for s in studies])
@@ -70,8 +75,13 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     diverged_at = np.full(n, -1, dtype=np.int64)
     step = max(1, -(-total // chunks))
     order = kernel.interleaved_order(n, numba.get_num_threads())
-    for start in range(0, total, step):
-        stop = min(total, start + step)
+    # Chunk boundaries include every snapshot moment, so a snapshot is taken between chunks.
+    due = {e for a in agents for _, e in a.study.snapshot_moments()}
+    bounds = sorted(set(range(0, total, step)) | {e for e in due if e < total} | {total})
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        if start in due:
+            for k, agent in enumerate(agents):
+                agent.take_snapshots(start, w[k])
         kernel.run_population(
             start, stop, n_train, n_test, max_steps,
             env.kind, env_params, env.obs_dim,
@@ -85,6 +95,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     for k, agent in enumerate(agents):
         agent.w[...] = w[k]
         agent.rng[...] = rng[k]
+        agent.take_snapshots(total)  # a study without test episodes: "end" is after the last chunk
     width = log.returns.shape[1]
     log.returns[rows, :total] = ret[:, :width]
     log.lengths[rows, :total] = length[:, :width]

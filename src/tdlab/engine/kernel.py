@@ -39,6 +39,7 @@ from tdlab.learners.td import (
 #: Feature kinds of the compiled engine.
 FEATURES_RANDOM_UNITS = 0  # dense x(s) for the linear learner
 FEATURES_BINS = 1  # one table index for the tabular learner
+FEATURES_DISCRETE = 2  # a Discrete observation is the table index
 
 #: Learner kinds of the compiled engine.
 LINEAR = 0
@@ -51,6 +52,8 @@ def _featurize(feat_kind, obs, W, b, activation, low, high, count, x):
     if feat_kind == FEATURES_RANDOM_UNITS:
         random_units.compute(obs, W, b, activation, x)
         return 0
+    if feat_kind == FEATURES_DISCRETE:
+        return int(obs[0])
     return bins.bin_index(obs, low, high, count)
 
 

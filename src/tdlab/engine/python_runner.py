@@ -73,6 +73,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     seed: int | None = env_seed(study.seed, agent.seed_index)
     try:
         for e in range(study.episodes + study.test_episodes):
+            agent.take_snapshots(e)
             training = e < study.episodes
             epsilon = float(epsilon_at(eps_kind, eps_params, e)) if training else 0.0
             obs, _ = env.reset(seed=seed)
@@ -116,5 +117,6 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
             log.steps += t
             if progress is not None:
                 progress(1, t)
+        agent.take_snapshots(study.episodes + study.test_episodes)
     finally:
         env.close()

@@ -1,0 +1,25 @@
+"""tdlab's environments, registered with Gymnasium when tdlab is imported.
+
+Each module holds one environment: its parameters, the numba kernels the
+engine compiles (``reset``, ``step``, ``observe``) and the ``gymnasium.Env``
+class that wraps the same kernels.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+#: Gymnasium id → (entry point, default step cap).
+TDLAB_ENVS = {
+    "tdlab/Chain-v0": ("tdlab.envs.chain:ChainEnv", 100),
+}
+
+
+def register_envs() -> None:
+    """Register tdlab's environments with Gymnasium (idempotent)."""
+    for env_id, (entry_point, cap) in TDLAB_ENVS.items():
+        if env_id not in gym.envs.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=cap)
+
+
+register_envs()

@@ -14,9 +14,10 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from tdlab.envs import cartpole
+from tdlab.envs import cartpole, chain
 
 CARTPOLE = 0
+CHAIN = 1
 
 #: Largest state vector of any kernel (the engine allocates this much per agent).
 MAX_STATE_DIM = 8
@@ -33,6 +34,8 @@ class CompiledEnv:
     make_params: Callable[..., np.ndarray]
     #: Keyword arguments accepted in ``env:`` (those of the Gymnasium class).
     kwargs: tuple[str, ...]
+    #: For a Discrete observation space: its size from the keyword arguments.
+    n_discrete: Callable[[dict], int] | None = None
 
     def params(self, env_id: str, kwargs: dict) -> np.ndarray:
         """The kernel's parameter vector; unknown keyword arguments are refused."""
@@ -56,6 +59,11 @@ _CARTPOLE = dict(
 COMPILED_ENVS: dict[str, CompiledEnv] = {
     "CartPole-v0": CompiledEnv(default_max_episode_steps=200, **_CARTPOLE),
     "CartPole-v1": CompiledEnv(default_max_episode_steps=500, **_CARTPOLE),
+    "tdlab/Chain-v0": CompiledEnv(
+        kind=CHAIN, obs_dim=chain.OBS_DIM, n_actions=chain.N_ACTIONS, default_max_episode_steps=100,
+        make_params=chain.make_params, kwargs=("n_states", "goal_reward", "step_reward"),
+        n_discrete=chain.n_states_of,
+    ),
 }
 
 
@@ -65,6 +73,9 @@ def env_reset(kind, params, state, obs, rng):
     if kind == CARTPOLE:
         cartpole.reset(params, state, rng)
         cartpole.observe(state, obs)
+    elif kind == CHAIN:
+        chain.reset(params, state, rng)
+        chain.observe(state, obs)
 
 
 @njit(cache=True)
@@ -73,5 +84,9 @@ def env_step(kind, params, state, action, obs):
     if kind == CARTPOLE:
         reward, terminated = cartpole.step(params, state, action)
         cartpole.observe(state, obs)
+        return reward, terminated
+    if kind == CHAIN:
+        reward, terminated = chain.step(params, state, action)
+        chain.observe(state, obs)
         return reward, terminated
     return 0.0, True

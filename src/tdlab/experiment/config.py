@@ -16,6 +16,7 @@ A study has these top-level keys (they are the user interface; keep the names):
 | test_episodes  | greedy (ε = 0) episodes after training, without learning         |
 | grid           | dotted key → list of values; the cross product are configurations |
 | cases          | a list of configurations (dotted key → value, optional ``label``), crossed with ``grid`` |
+| snapshots      | moments (episode indices, ``half``, ``end``) to store every agent's Q-table |
 | plots          | optional hints for the figures (which key to colour, facet, …)   |
 """
 
@@ -138,6 +139,20 @@ class DiscreteFeatures(Strict):
 Features = Annotated[Union[RandomUnitsFeatures, BinsFeatures, DiscreteFeatures], Field(discriminator="kind")]
 
 
+class UniformInit(Strict):
+    """Q₀(s, a) ~ Uniform(low, high), drawn per agent from its own initialisation stream."""
+
+    kind: Literal["uniform"]
+    low: Annotated[float, Field(allow_inf_nan=False)]
+    high: Annotated[float, Field(allow_inf_nan=False)]
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.low < self.high:
+            raise ValueError(f"needs low < high (got low={self.low}, high={self.high})")
+        return self
+
+
 class Learner(Strict):
     """The value function and its TD rule."""
 
@@ -145,7 +160,7 @@ class Learner(Strict):
     rule: Literal["q_learning", "sarsa"] = "q_learning"
     alpha: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
     gamma: Probability
-    q_init: Annotated[float, Field(allow_inf_nan=False)] = 0.0
+    q_init: Union[Annotated[float, Field(allow_inf_nan=False)], UniformInit] = 0.0
 
 
 class Study(Strict):
@@ -163,7 +178,27 @@ class Study(Strict):
     test_episodes: Annotated[int, Field(ge=0)] = 0
     grid: dict[str, list[Any]] = {}
     cases: list[dict[str, Any]] = []
+    snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
     plots: dict[str, Any] = {}
+
+    def snapshot_moments(self) -> list[tuple[str, int]]:
+        """``(label, episode)`` of each snapshot: the learned state before that training episode.
+
+        ``half`` is episode ``episodes // 2`` and ``end`` is ``episodes`` (after the last one).
+        """
+        moments = []
+        for moment in self.snapshots:
+            episode = {"half": self.episodes // 2, "end": self.episodes}.get(moment, moment)  # type: ignore[arg-type]
+            if (str(moment), episode) not in moments:
+                moments.append((str(moment), int(episode)))
+        return moments
+
+    @model_validator(mode="after")
+    def _snapshots_in_range(self):
+        for moment in self.snapshots:
+            if isinstance(moment, int) and moment > self.episodes:
+                raise ValueError(f"snapshots: episode {moment} is past the last training episode ({self.episodes})")
+        return self
 
     @model_validator(mode="after")
     def _learner_matches_features(self):
@@ -172,7 +207,7 @@ class Study(Strict):
             raise ValueError(f"learner.kind: linear needs dense features (features.kind random_units), got {kind!r}")
         if self.learner.kind == "tabular" and kind == "random_units":
             raise ValueError("learner.kind: tabular needs a table index (features.kind bins or discrete), got 'random_units'")
-        if self.learner.kind == "linear" and self.learner.q_init != 0.0:
+        if self.learner.kind == "linear" and (not isinstance(self.learner.q_init, float) or self.learner.q_init != 0.0):
             raise ValueError(
                 f"learner.q_init: the linear learner starts from w = 0, so q_init must be 0 (got {self.learner.q_init})"
             )

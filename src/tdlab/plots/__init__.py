@@ -5,17 +5,25 @@ from __future__ import annotations
 from pathlib import Path
 
 from tdlab.plots.learning_curves import plot_final_returns, plot_learning_curves
+from tdlab.plots.value_heatmaps import plot_value_heatmaps
 
 
 def plot_results(results, folder: str | Path) -> list[Path]:
     """Draw every figure of ``results`` into ``folder``; return the files written."""
+    from tdlab.experiment.study import expand
+
     folder = Path(folder)
-    hints = (results.config.get("plots") or {}).get("learning_curves", {})
+    hints = results.config.get("plots") or {}
     title = str(results.config.get("name", ""))
-    return [
-        plot_learning_curves(results.episodes, results.agents, folder / "learning_curves.png", hints, title),
+    files = [
+        plot_learning_curves(results.episodes, results.agents, folder / "learning_curves.png",
+                             hints.get("learning_curves", {}), title, list(results.config.get("grid") or {})),
         plot_final_returns(results.summary, folder / "final_returns.png", title),
     ]
+    if results.snapshots:
+        _, configurations = expand(results.config)
+        files += plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}))
+    return files
 
 
 def plot_run(directory: str | Path) -> list[Path]:

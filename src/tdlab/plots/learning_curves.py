@@ -39,9 +39,17 @@ def _varying(agents: pd.DataFrame, keys: list[str]) -> dict[str, list]:
 
 
 def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, hints: dict | None = None,
-                         title: str = "") -> Path:
-    hints = hints or {}
+                         title: str = "", grid_keys: list[str] | None = None) -> Path:
+    """Facet the configurations by their keys; a study with ``cases`` draws one line per case.
+
+    The keys a case sets are not a cross product, so they are not facets: the
+    ``case`` column is the hue and only ``grid_keys`` make rows and columns.
+    """
+    hints = dict(hints or {})
     key_cols = [c for c in agents.columns if c not in ("agent", "seed", "config", "label", "diverged_episode")]
+    if "case" in agents.columns:
+        key_cols = ["case"] + [k for k in key_cols if grid_keys is not None and k in grid_keys]
+        hints.setdefault("hue", "case")
     varying = _varying(agents, key_cols)
     row_key, col_key, hue_keys = facet_keys(varying, hints)
     row_values = varying[row_key] if row_key else [None]

@@ -21,7 +21,10 @@ class Results:
     agent, ``summary`` one row per configuration; ``config`` is the resolved
     study (a plain mapping, rerunnable); ``learned`` maps ``"<agent>/<name>"``
     to arrays (``w``: weights or Q-table, ``unit_W``/``unit_b``: random features);
-    ``run`` records how it ran (engine, steps, seconds).
+    ``snapshots`` maps ``"<agent>/<label>"`` to ``w`` at a snapshot moment
+    (``run["snapshots"]`` lists the labels and their episodes); ``run`` records
+    how it ran (engine, steps, seconds).  ``w`` is action-major: ``w[a, s]`` is
+    Q(s, a) of a tabular learner, ``w[a, i]`` the weight of feature i for action a.
     """
 
     config: dict
@@ -30,6 +33,7 @@ class Results:
     summary: pd.DataFrame
     learned: dict[str, np.ndarray] = field(default_factory=dict)
     run: dict = field(default_factory=dict)
+    snapshots: dict[str, np.ndarray] = field(default_factory=dict)
 
     def save(self, directory: str | Path, force: bool = False, plots: bool = True) -> Path:
         """Write the run folder (atomically) and, unless ``plots=False``, its figures."""
@@ -39,6 +43,8 @@ class Results:
             self.agents.to_csv(stage / rundir.AGENTS_FILE, index=False)
             self.summary.to_csv(stage / rundir.SUMMARY_FILE, index=False)
             np.savez_compressed(stage / rundir.LEARNED_FILE, **self.learned)
+            if self.snapshots:
+                np.savez_compressed(stage / rundir.SNAPSHOTS_FILE, **self.snapshots)
             (stage / rundir.RUN_FILE).write_text(json.dumps(self.run, indent=2))
             if plots:
                 from tdlab.plots import plot_results
@@ -56,9 +62,7 @@ class Results:
         agents["diverged_episode"] = agents["diverged_episode"].astype("Int64")
         summary_path = path / rundir.SUMMARY_FILE
         summary = pd.read_csv(summary_path) if summary_path.is_file() else pd.DataFrame()
-        learned: dict[str, np.ndarray] = {}
-        if (path / rundir.LEARNED_FILE).is_file():
-            with np.load(path / rundir.LEARNED_FILE, allow_pickle=False) as data:
-                learned = {k: data[k] for k in data.files}
         run = rundir.read_json(path / rundir.RUN_FILE)
-        return cls(config=config, episodes=episodes, agents=agents, summary=summary, learned=learned, run=run)
+        return cls(config=config, episodes=episodes, agents=agents, summary=summary,
+                   learned=rundir.read_arrays(path / rundir.LEARNED_FILE), run=run,
+                   snapshots=rundir.read_arrays(path / rundir.SNAPSHOTS_FILE))

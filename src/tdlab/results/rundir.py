@@ -3,7 +3,8 @@
 A run folder holds ``config.yaml`` (the resolved study: enough to rerun it),
 ``episodes.parquet``, ``agents.csv``, ``summary.csv``, ``learned.npz`` (every
 agent's weights or Q-table and its random features, as plain arrays: never
-pickle), ``run.json`` (how and how fast it ran) and ``plots/``.
+pickle), ``snapshots.npz`` (the Q-tables at the study's snapshot moments, if any),
+``run.json`` (how and how fast it ran) and ``plots/``.
 
 Everything is written into a hidden sibling folder first and renamed into
 place at the end, so an interrupted run never leaves a folder that looks
@@ -27,6 +28,7 @@ EPISODES_FILE = "episodes.parquet"
 AGENTS_FILE = "agents.csv"
 SUMMARY_FILE = "summary.csv"
 LEARNED_FILE = "learned.npz"
+SNAPSHOTS_FILE = "snapshots.npz"
 RUN_FILE = "run.json"
 PLOTS_DIR = "plots"
 
@@ -55,6 +57,16 @@ def staged_folder(directory: str | Path, force: bool = False) -> Iterator[Path]:
     finally:
         if stage.exists():
             shutil.rmtree(stage, ignore_errors=True)
+
+
+def read_arrays(path: Path) -> dict:
+    """The arrays of an ``.npz`` file (none if it is absent); object arrays are refused."""
+    import numpy as np
+
+    if not path.is_file():
+        return {}
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
 
 
 def read_json(path: Path) -> dict:
