@@ -87,6 +87,14 @@ class EpisodeLog:
     epsilons: np.ndarray  # (N, E) float64
     diverged_at: np.ndarray  # (N,) int64, −1 if the agent never diverged
     steps: int = 0
+    #: Per-episode environment statistics by name (``success``, ``max_position``), NaN where absent.
+    stats: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def stat(self, name: str) -> np.ndarray:
+        """The (N, E) array of statistic ``name``, created (all NaN) on first use."""
+        if name not in self.stats:
+            self.stats[name] = np.full(self.returns.shape, np.nan)
+        return self.stats[name]
 
     @classmethod
     def empty(cls, n_agents: int, n_episodes: int) -> "EpisodeLog":

@@ -72,6 +72,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     ret = np.full((n, total), np.nan)
     length = np.zeros((n, total), dtype=np.int64)
     eps_out = np.full((n, total), np.nan)
+    stats_out = np.full((n, total, len(env.stats)), np.nan)
     diverged_at = np.full(n, -1, dtype=np.int64)
     step = max(1, -(-total // chunks))
     order = kernel.interleaved_order(n, numba.get_num_threads())
@@ -87,7 +88,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
             env.kind, env_params, env.obs_dim,
             feat_kind, unit_W, unit_b, activation, low, high, count,
             learner_kind, rule, alpha, gamma, eps_kind, eps_params,
-            w, rng, ret, length, eps_out, diverged_at, order,
+            w, rng, ret, length, eps_out, stats_out, diverged_at, order,
         )  # fmt: skip
         if progress is not None:
             finished = np.clip(np.minimum(stop, n_train + n_test) - start, 0, None)
@@ -101,4 +102,6 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     log.lengths[rows, :total] = length[:, :width]
     log.epsilons[rows, :total] = eps_out[:, :width]
     log.diverged_at[rows] = diverged_at
+    for j, name in enumerate(env.stats):
+        log.stat(name)[rows, :total] = stats_out[:, :width, j]
     log.steps += int(length.sum())

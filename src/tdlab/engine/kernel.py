@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from tdlab.envs.compiled import MAX_STATE_DIM, env_reset, env_step
+from tdlab.envs.compiled import MAX_STATE_DIM, env_reset, env_stats_reset, env_stats_update, env_step
 from tdlab.exploration.schedules import epsilon_at
 from tdlab.features import bins, random_units
 from tdlab.learners.td import (
@@ -77,9 +77,13 @@ def run_agent(
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
     learner_kind, rule, alpha, gamma, eps_kind, eps_params,
-    w, rng, ret, length, eps_out,
+    w, rng, ret, length, eps_out, stats_out,
 ):  # fmt: skip
-    """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1."""
+    """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1.
+
+    ``stats_out[e]`` receives the environment's per-episode statistics
+    (e.g. ``success``, ``max_position``; none for CartPole).
+    """
     n_actions = w.shape[0]
     n_dense = w.shape[1] if learner_kind == LINEAR else 1
     state = np.zeros(MAX_STATE_DIM)
@@ -88,10 +92,12 @@ def run_agent(
     x_next = np.zeros(n_dense)
     q = np.zeros(n_actions)
     q_next = np.zeros(n_actions)
+    stats = np.zeros(stats_out.shape[1])
     for e in range(ep_start, min(ep_stop, n_train + n_test)):
         training = e < n_train
         epsilon = epsilon_at(eps_kind, eps_params, e) if training else 0.0
         env_reset(env_kind, env_params, state, obs, rng)
+        env_stats_reset(env_kind, state, stats)
         s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
         _values(learner_kind, w, x, s, q)
         a = epsilon_greedy(q, epsilon, rng)
@@ -99,6 +105,7 @@ def run_agent(
         t = 0
         while True:
             reward, terminated = env_step(env_kind, env_params, state, a, obs)
+            env_stats_update(env_kind, state, terminated, stats)
             t += 1
             G += reward
             truncated = (not terminated) and t >= max_steps
@@ -128,6 +135,7 @@ def run_agent(
         ret[e] = G
         length[e] = t
         eps_out[e] = epsilon
+        stats_out[e, :] = stats
     return -1
 
 
@@ -137,7 +145,7 @@ def run_population(
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
     learner_kind, rule, alpha, gamma, eps_kind, eps_params,
-    w, rng, ret, length, eps_out, diverged_at, order,
+    w, rng, ret, length, eps_out, stats_out, diverged_at, order,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
 
@@ -154,7 +162,7 @@ def run_population(
             env_kind, env_params[i], obs_dim,
             feat_kind, W[i], b[i], activation[i], low[i], high[i], count[i],
             learner_kind, rule[i], alpha[i], gamma[i], eps_kind[i], eps_params[i],
-            w[i], rng[i], ret[i], length[i], eps_out[i],
+            w[i], rng[i], ret[i], length[i], eps_out[i], stats_out[i],
         )  # fmt: skip
 
 

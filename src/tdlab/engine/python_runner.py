@@ -16,6 +16,7 @@ import numpy as np
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.random import env_seed
+from tdlab.envs.compiled import COMPILED_ENVS, env_stats_reset, env_stats_update
 from tdlab.exploration.schedules import encode, epsilon_at
 from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
 from tdlab.features import bins, random_units
@@ -50,6 +51,11 @@ class Featurizer:
         return bins.bin_index(obs, np.asarray(f.low, float), np.asarray(f.high, float), np.asarray(f.bins, np.int64))
 
 
+def _state_of(env: gym.Env) -> np.ndarray:
+    """The float64 state vector of a Gymnasium env whose dynamics tdlab also compiles."""
+    return np.asarray(env.unwrapped.state, dtype=np.float64).reshape(-1)
+
+
 def _values(linear: bool, w, x, s, q) -> None:
     if linear:
         td.linear_q(w, x, q)
@@ -71,6 +77,10 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     x, x_next = np.zeros(n_dense), np.zeros(n_dense)
     q, q_next = np.zeros(agent.n_actions), np.zeros(agent.n_actions)
     seed: int | None = env_seed(study.seed, agent.seed_index)
+    # tdlab's own kernels know their per-episode statistics; read them off the env's state.
+    compiled = COMPILED_ENVS.get(study.env.id)
+    stat_names = compiled.stats if compiled else ()
+    stats = np.zeros(len(stat_names))
     try:
         for e in range(study.episodes + study.test_episodes):
             agent.take_snapshots(e)
@@ -78,6 +88,8 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
             epsilon = float(epsilon_at(eps_kind, eps_params, e)) if training else 0.0
             obs, _ = env.reset(seed=seed)
             seed = None
+            if stat_names:
+                env_stats_reset(compiled.kind, _state_of(env), stats)
             s = featurize(obs, x)
             _values(linear, w, x, s, q)
             a = td.epsilon_greedy(q, epsilon, rng)
@@ -85,6 +97,8 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
             while True:
                 obs, reward, terminated, truncated, _ = env.step(a)
                 reward = float(reward)
+                if stat_names:
+                    env_stats_update(compiled.kind, _state_of(env), terminated, stats)
                 t += 1
                 G += reward
                 s_next = featurize(obs, x_next)
@@ -114,6 +128,8 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
             log.returns[row, e] = G
             log.lengths[row, e] = t
             log.epsilons[row, e] = epsilon
+            for j, name in enumerate(stat_names):
+                log.stat(name)[row, e] = stats[j]
             log.steps += t
             if progress is not None:
                 progress(1, t)

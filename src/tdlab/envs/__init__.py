@@ -12,6 +12,7 @@ import gymnasium as gym
 #: Gymnasium id → (entry point, default step cap).
 TDLAB_ENVS = {
     "tdlab/Chain-v0": ("tdlab.envs.chain:ChainEnv", 100),
+    "tdlab/MountainCarHills-v0": ("tdlab.envs.mountain_car:MountainCarHillsEnv", 500),
 }
 
 

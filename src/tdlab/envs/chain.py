@@ -24,6 +24,9 @@ STATE_DIM = 1
 OBS_DIM = 1
 N_ACTIONS = 2
 
+#: Per-episode statistics the kernel records: whether the goal was reached.
+STATS = ("success",)
+
 P_N_STATES = 0
 P_GOAL_REWARD = 1
 P_STEP_REWARD = 2
@@ -82,14 +85,14 @@ class ChainEnv(gym.Env):
         self.observation_space = gym.spaces.Discrete(int(n_states))
         self.action_space = gym.spaces.Discrete(N_ACTIONS)
         self.render_mode = render_mode
-        self._state = np.zeros(STATE_DIM)
+        self.state = np.zeros(STATE_DIM)
         self._rng = np.ones(4, dtype=np.uint64)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        reset(self.params, self._state, self._rng)
-        return int(self._state[0]), {}
+        reset(self.params, self.state, self._rng)
+        return int(self.state[0]), {}
 
     def step(self, action):
-        reward, terminated = step(self.params, self._state, int(action))
-        return int(self._state[0]), float(reward), bool(terminated), False, {}
+        reward, terminated = step(self.params, self.state, int(action))
+        return int(self.state[0]), float(reward), bool(terminated), False, {}

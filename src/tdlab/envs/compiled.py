@@ -14,10 +14,11 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from tdlab.envs import cartpole, chain
+from tdlab.envs import cartpole, chain, mountain_car
 
 CARTPOLE = 0
 CHAIN = 1
+MOUNTAIN_CAR = 2
 
 #: Largest state vector of any kernel (the engine allocates this much per agent).
 MAX_STATE_DIM = 8
@@ -36,6 +37,8 @@ class CompiledEnv:
     kwargs: tuple[str, ...]
     #: For a Discrete observation space: its size from the keyword arguments.
     n_discrete: Callable[[dict], int] | None = None
+    #: Per-episode statistics the kernel records (extra columns of the episodes table).
+    stats: tuple[str, ...] = ()
 
     def params(self, env_id: str, kwargs: dict) -> np.ndarray:
         """The kernel's parameter vector; unknown keyword arguments are refused."""
@@ -62,9 +65,23 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
     "tdlab/Chain-v0": CompiledEnv(
         kind=CHAIN, obs_dim=chain.OBS_DIM, n_actions=chain.N_ACTIONS, default_max_episode_steps=100,
         make_params=chain.make_params, kwargs=("n_states", "goal_reward", "step_reward"),
-        n_discrete=chain.n_states_of,
+        n_discrete=chain.n_states_of, stats=chain.STATS,
+    ),
+    "MountainCar-v0": CompiledEnv(
+        kind=MOUNTAIN_CAR, obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
+        default_max_episode_steps=200, make_params=mountain_car.make_v0_params,
+        kwargs=("goal_velocity", "reward"), stats=mountain_car.STATS,
+    ),
+    "tdlab/MountainCarHills-v0": CompiledEnv(
+        kind=MOUNTAIN_CAR, obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
+        default_max_episode_steps=500, make_params=mountain_car.make_hills_params,
+        kwargs=("terrain", "min_position", "max_position", "max_speed", "goal_position", "goal_velocity", "reward"),
+        stats=mountain_car.STATS,
     ),
 }
+
+#: Largest number of per-episode statistics of any kernel.
+MAX_STATS = max(len(env.stats) for env in COMPILED_ENVS.values())
 
 
 @njit(cache=True)
@@ -76,6 +93,9 @@ def env_reset(kind, params, state, obs, rng):
     elif kind == CHAIN:
         chain.reset(params, state, rng)
         chain.observe(state, obs)
+    elif kind == MOUNTAIN_CAR:
+        mountain_car.reset(params, state, rng)
+        mountain_car.observe(state, obs)
 
 
 @njit(cache=True)
@@ -89,4 +109,26 @@ def env_step(kind, params, state, action, obs):
         reward, terminated = chain.step(params, state, action)
         chain.observe(state, obs)
         return reward, terminated
+    if kind == MOUNTAIN_CAR:
+        reward, terminated = mountain_car.step(params, state, action)
+        mountain_car.observe(state, obs)
+        return reward, terminated
     return 0.0, True
+
+
+@njit(cache=True)
+def env_stats_reset(kind, state, stats):
+    """Start the per-episode statistics of kernel ``kind`` (see ``CompiledEnv.stats``)."""
+    if kind == MOUNTAIN_CAR:
+        mountain_car.stats_reset(state, stats)
+    elif kind == CHAIN:
+        stats[0] = 0.0
+
+
+@njit(cache=True)
+def env_stats_update(kind, state, terminated, stats):
+    """Fold one step into the per-episode statistics."""
+    if kind == MOUNTAIN_CAR:
+        mountain_car.stats_update(state, terminated, stats)
+    elif kind == CHAIN and terminated:
+        stats[0] = 1.0

@@ -87,6 +87,9 @@ def episodes_table(agents: list[Agent], configurations: list[Configuration], log
             "length": log.lengths[agent.index, index],
             "epsilon": log.epsilons[agent.index, index],
         })  # fmt: skip
+        for name, values in log.stats.items():
+            column = values[agent.index, index]
+            frame[name] = column > 0.5 if name == "success" else column
         extra = _config_columns(agent.configuration, columns, with_case)
         for column, value in extra.items():
             if column not in ("label",):

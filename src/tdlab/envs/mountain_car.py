@@ -1,0 +1,228 @@
+"""Mountain car: Gymnasium's ``MountainCar-v0`` and ``tdlab/MountainCarHills-v0``.
+
+An under-powered car must rock back and forth to climb to the goal (Moore,
+1990).  One kernel serves both environments: with the standard terrain and
+bounds it reproduces ``gymnasium.envs.classic_control.MountainCarEnv`` to the
+last bit; ``tdlab/MountainCarHills-v0`` runs the same law of motion on a
+terrain given as data (see :mod:`tdlab.envs.terrain`).
+
+| Action | Meaning              |
+|--------|----------------------|
+| 0      | accelerate left      |
+| 1      | don't accelerate     |
+| 2      | accelerate right     |
+
+| Observation | Meaning  | MountainCar-v0  | MountainCarHills-v0 (default) |
+|-------------|----------|-----------------|-------------------------------|
+| 0           | position | [−1.2, 0.6]     | [−1.2, 4.0]                   |
+| 1           | velocity | [−0.07, 0.07]   | [−0.09, 0.09]                 |
+
+Law of motion per step: ``v ← clip(v + (a − 1)·0.001 − 0.0025·s(x), ±max_speed)``,
+``x ← clip(x + v, bounds)``, and ``v ← 0`` when the car hits the left bound
+moving left; ``s(x) = cos(3x)`` on the standard terrains.
+
+Rewards (``reward``):
+
+| variant     | each step                    | on reaching the goal  |
+|-------------|------------------------------|-----------------------|
+| gymnasium   | −1                           | −1 (Gymnasium's own)  |
+| default     | −1                           | 0                     |
+| shaped      | position + 0.5               | position + 0.5 + 1    |
+
+``MountainCar-v0`` without ``reward`` is Gymnasium's; the hills environment
+defaults to ``default``.  Start: position uniform in [−0.6, −0.4], velocity 0.
+Episode end: termination when ``position ≥ goal_position`` and ``velocity ≥
+goal_velocity``; truncation by the step cap (200 for v0, 500 for the hills).
+Episode statistics: ``success`` (the goal was reached) and ``max_position``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from numba import njit
+
+from tdlab.engine.random import uniform
+from tdlab.envs import terrain as terrains
+
+FORCE = 0.001
+GRAVITY = 0.0025
+RESET_LOW, RESET_HIGH = -0.6, -0.4
+
+STATE_DIM = 2
+OBS_DIM = 2
+N_ACTIONS = 3
+ACTION_NAMES = ("left", "none", "right")
+
+REWARDS = {"gymnasium": 0, "default": 1, "shaped": 2}
+
+P_MIN_POSITION, P_MAX_POSITION, P_MAX_SPEED, P_GOAL_POSITION, P_GOAL_VELOCITY, P_REWARD = range(6)
+P_TERRAIN = 6
+N_PARAMS = P_TERRAIN + terrains.TERRAIN_PARAMS
+
+#: Per-episode statistics the kernel records (columns of the episodes table).
+STATS = ("success", "max_position")
+
+
+def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6, max_speed=0.07,
+                goal_position=0.5, goal_velocity=0.0, reward="gymnasium") -> np.ndarray:
+    """The kernel's parameter vector; bad values raise a UserError naming them."""
+    from tdlab.errors import UserError
+
+    kind, hills = terrains.parse_terrain(terrain_spec)
+    values = dict(min_position=min_position, max_position=max_position, max_speed=max_speed,
+                  goal_position=goal_position, goal_velocity=goal_velocity)
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise UserError(f"env.{name}: needs a finite number (got {value!r})")
+    if not min_position < max_position:
+        raise UserError(f"env.min_position: must be below max_position (got {min_position} ≥ {max_position})")
+    if max_speed <= 0:
+        raise UserError(f"env.max_speed: must be > 0 (got {max_speed})")
+    if not min_position < goal_position <= max_position:
+        raise UserError(f"env.goal_position: {goal_position} is outside the position range "
+                        f"({min_position}, {max_position}]")
+    if not (min_position <= RESET_LOW and RESET_HIGH < goal_position):
+        raise UserError(f"env.min_position: the start interval [{RESET_LOW}, {RESET_HIGH}] must lie inside the track")
+    if reward not in REWARDS:
+        raise UserError(f"env.reward: unknown reward variant {reward!r} (choose from {', '.join(REWARDS)})")
+    params = np.zeros(N_PARAMS)
+    params[:P_TERRAIN] = (min_position, max_position, max_speed, goal_position, goal_velocity, REWARDS[reward])
+    params[P_TERRAIN:] = terrains.terrain_params(kind, hills)
+    return params
+
+
+def make_v0_params(goal_velocity=0.0, reward="gymnasium") -> np.ndarray:
+    """``MountainCar-v0``: the standard terrain and bounds."""
+    return make_params(goal_velocity=goal_velocity, reward=reward)
+
+
+def hills_defaults(terrain_spec=terrains.DEFAULT_HILLS) -> dict:
+    """Default bounds of the hills environment; the goal is the last hill's peak."""
+    _, hills = terrains.parse_terrain(terrain_spec)
+    return dict(min_position=-1.2, max_position=4.0, max_speed=0.09,
+                goal_position=hills[-1][0] if hills else 0.5)
+
+
+def make_hills_params(terrain=terrains.DEFAULT_HILLS, min_position=None, max_position=None, max_speed=None,
+                      goal_position=None, goal_velocity=0.0, reward="default") -> np.ndarray:
+    """``tdlab/MountainCarHills-v0``: a terrain with defaults from :func:`hills_defaults`."""
+    kind, _ = terrains.parse_terrain(terrain)
+    defaults = hills_defaults(terrain) if kind == "hills" else dict(
+        min_position=-1.2, max_position=0.6, max_speed=0.07, goal_position=0.5)
+    given = dict(min_position=min_position, max_position=max_position, max_speed=max_speed,
+                 goal_position=goal_position)
+    merged = {k: (defaults[k] if v is None else v) for k, v in given.items()}
+    return make_params(terrain, goal_velocity=goal_velocity, reward=reward, **merged)
+
+
+@njit(cache=True)
+def reset(params, state, rng):
+    """Position uniform in [−0.6, −0.4], velocity 0."""
+    state[0] = RESET_LOW + (RESET_HIGH - RESET_LOW) * uniform(rng)
+    state[1] = 0.0
+
+
+@njit(cache=True)
+def observe(state, obs):
+    """The observation Gymnasium returns: the float64 state rounded to float32."""
+    obs[0] = np.float64(np.float32(state[0]))
+    obs[1] = np.float64(np.float32(state[1]))
+
+
+@njit(cache=True)
+def step(params, state, action):
+    """One step of the law of motion in place; return ``(reward, terminated)``."""
+    position = state[0]
+    velocity = state[1]
+    max_speed = params[P_MAX_SPEED]
+    min_position = params[P_MIN_POSITION]
+    velocity += (action - 1) * FORCE + terrains.slope_factor(params[P_TERRAIN:], position) * (-GRAVITY)
+    velocity = min(max(velocity, -max_speed), max_speed)
+    position += velocity
+    position = min(max(position, min_position), params[P_MAX_POSITION])
+    if position == min_position and velocity < 0:
+        velocity = 0.0
+    state[0] = position
+    state[1] = velocity
+    terminated = position >= params[P_GOAL_POSITION] and velocity >= params[P_GOAL_VELOCITY]
+    kind = params[P_REWARD]
+    if kind == 2.0:  # shaped
+        reward = position + 0.5
+        if terminated:
+            reward += 1.0
+    elif kind == 1.0 and terminated:  # default: the goal step costs nothing
+        reward = 0.0
+    else:
+        reward = -1.0
+    return reward, terminated
+
+
+@njit(cache=True)
+def stats_reset(state, stats):
+    stats[0] = 0.0
+    stats[1] = state[0]
+
+
+@njit(cache=True)
+def stats_update(state, terminated, stats):
+    if terminated:
+        stats[0] = 1.0
+    if state[0] > stats[1]:
+        stats[1] = state[0]
+
+
+class MountainCarHillsEnv(gym.Env):
+    """``tdlab/MountainCarHills-v0``: the mountain car on a terrain given as data.
+
+    Keyword arguments: ``terrain`` (``'mountaincar'``, a named hill set such as
+    ``'three-hills'``, or a list of ``[position, height, width]``),
+    ``min_position``, ``max_position``, ``max_speed``, ``goal_position``
+    (default: the last peak), ``goal_velocity``, ``reward``.  Steps with the
+    same kernel the compiled engine runs.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        self.params = make_hills_params(**kwargs)
+        low = np.array([self.params[P_MIN_POSITION], -self.params[P_MAX_SPEED]], dtype=np.float32)
+        high = np.array([self.params[P_MAX_POSITION], self.params[P_MAX_SPEED]], dtype=np.float32)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = gym.spaces.Discrete(N_ACTIONS)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} (got {render_mode!r})")
+        self.render_mode = render_mode
+        self.state = np.zeros(STATE_DIM)
+        self._renderer = None
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.state = np.array([self.np_random.uniform(low=RESET_LOW, high=RESET_HIGH), 0.0])
+        if self.render_mode == "human":
+            self.render()
+        return self.state.astype(np.float32), {}
+
+    def step(self, action):
+        assert self.action_space.contains(action), f"{action!r} ({type(action)}) invalid"
+        reward, terminated = step(self.params, self.state, int(action))
+        if self.render_mode == "human":
+            self.render()
+        return self.state.astype(np.float32), float(reward), bool(terminated), False, {}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from tdlab.envs.mountain_car_rendering import MountainCarRenderer
+
+        if self._renderer is None:
+            self._renderer = MountainCarRenderer(self.params, self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self.state)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
