@@ -152,6 +152,9 @@ def test_episode_statistics_on_both_engines():
     assert (episodes.loc[episodes["length"] < 200, "success"]).all()
     assert (episodes.loc[episodes["success"], "return"] == -(episodes.loc[episodes["success"], "length"] - 1)).all()
     assert episodes["success"].any()  # Q0 = 0 is optimistic here: the goal is found
-    python = tdlab.run(dict(study, env={"id": "MountainCar-v0"}, episodes=30), engine="python").episodes
+    # The python path takes tdlab's reward variant too (through the hills env on the standard terrain).
+    python = tdlab.run(dict(study, episodes=300), engine="python").episodes
     assert (python.loc[~python["success"], "length"] == 200).all()
+    won = python[python["success"]]
+    assert len(won) and (won["return"] == -(won["length"] - 1)).all()
     assert (python["max_position"] >= -0.6).all()

@@ -24,11 +24,23 @@ from tdlab.learners import td
 
 
 def make_env(study, render_mode: str | None = None) -> gym.Env:
-    """``gymnasium.make`` of a study's env, with its step cap and keyword arguments."""
-    kwargs = dict(study.env.kwargs)
-    if study.env.max_episode_steps is not None:
-        kwargs["max_episode_steps"] = study.env.max_episode_steps
-    return gym.make(study.env.id, render_mode=render_mode, **kwargs)
+    """``gymnasium.make`` of a study's env, with its step cap and keyword arguments.
+
+    ``MountainCar-v0`` with tdlab's ``reward`` option (which Gymnasium's class
+    does not take) is made as ``tdlab/MountainCarHills-v0`` on the standard
+    terrain and bounds: the same dynamics to the last bit and the same seeded
+    resets (tested), plus the reward variant.
+    """
+    env_id, kwargs = study.env.id, dict(study.env.kwargs)
+    cap = study.env.max_episode_steps
+    if env_id == "MountainCar-v0" and "reward" in kwargs:
+        env_id = "tdlab/MountainCarHills-v0"
+        kwargs = {"terrain": "mountaincar", "min_position": -1.2, "max_position": 0.6, "max_speed": 0.07,
+                  "goal_position": 0.5, **kwargs}
+        cap = cap or gym.spec("MountainCar-v0").max_episode_steps
+    if cap is not None:
+        kwargs["max_episode_steps"] = cap
+    return gym.make(env_id, render_mode=render_mode, **kwargs)
 
 
 class Featurizer:

@@ -8,10 +8,30 @@ OBSERVATION_LABELS: dict[str, list[str]] = {
 }
 
 
+ACTION_NAMES: dict[str, list[str]] = {
+    "CartPole": ["push left", "push right"],
+    "MountainCar": ["left", "none", "right"],
+    "MountainCarHills": ["left", "none", "right"],
+    "Chain": ["left", "right"],
+}
+
+
+def action_names(env_id: str, n_actions: int) -> list[str]:
+    """Names of an environment's actions (``action a`` where unknown)."""
+    names = ACTION_NAMES.get(_family(env_id))
+    if names is None or len(names) != n_actions:
+        return [f"action {a}" for a in range(n_actions)]
+    return names
+
+
+def _family(env_id: str) -> str:
+    return env_id.split("/")[-1].split("-")[0]
+
+
 def observation_labels(env_id: str, n_dims: int) -> list[str]:
     """Axis labels of an environment's observation (``obs[j]`` where unknown)."""
-    family = env_id.split("/")[-1].split("-")[0]
-    labels = OBSERVATION_LABELS.get(family)
+    family = _family(env_id)
+    labels = OBSERVATION_LABELS.get(family) or OBSERVATION_LABELS.get(family.replace("Hills", ""))
     if labels is None or len(labels) != n_dims:
         return [f"obs[{j}]" for j in range(n_dims)]
     return labels

@@ -5,7 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from tdlab.plots.learning_curves import plot_final_returns, plot_learning_curves
+from tdlab.plots.q_maps import plot_q_maps
 from tdlab.plots.value_heatmaps import plot_value_heatmaps
+from tdlab.plots.windowed import DEFAULT_WINDOW, plot_max_position, plot_windowed_returns
 
 
 def plot_results(results, folder: str | Path) -> list[Path]:
@@ -20,10 +22,29 @@ def plot_results(results, folder: str | Path) -> list[Path]:
                              hints.get("learning_curves", {}), title, list(results.config.get("grid") or {})),
         plot_final_returns(results.summary, folder / "final_returns.png", title),
     ]
+    files.append(plot_windowed_returns(results.episodes, results.agents, folder / "windowed_returns.png",
+                                       int(hints.get("window", DEFAULT_WINDOW)), title))
+    _, configurations = expand(results.config)
+    if "max_position" in results.episodes.columns:
+        goals = {c.index: goal_position(c.study) for c in configurations}
+        files.append(plot_max_position(results.episodes, results.agents,
+                                       {k: v for k, v in goals.items() if v is not None},
+                                       folder / "max_position.png", title))
     if results.snapshots:
-        _, configurations = expand(results.config)
         files += plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}))
+        files += plot_q_maps(results, configurations, folder)
     return files
+
+
+def goal_position(study) -> float | None:
+    """The goal position of a mountain-car configuration (None for other environments)."""
+    from tdlab.envs import mountain_car
+    from tdlab.envs.compiled import COMPILED_ENVS, MOUNTAIN_CAR
+
+    spec = COMPILED_ENVS.get(study.env.id)
+    if spec is None or spec.kind != MOUNTAIN_CAR:
+        return None
+    return float(spec.params(study.env.id, study.env.kwargs)[mountain_car.P_GOAL_POSITION])
 
 
 def plot_run(directory: str | Path) -> list[Path]:

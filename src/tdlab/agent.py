@@ -1,0 +1,94 @@
+"""Reload a trained agent from a run folder and act with it.
+
+>>> from tdlab.agent import load_agent
+>>> agent = load_agent("runs/mountaincar", 3)
+>>> env = agent.make_env(render_mode="rgb_array")
+>>> obs, _ = env.reset(seed=0)
+>>> action = agent.act(obs)            # greedy: argmax_a q(obs, a), lowest index on ties
+
+The agent's weights (or Q-table) and random features come from
+``learned.npz``; its configuration is recovered from ``config.yaml`` and
+``agents.csv``, so nothing is retrained.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from tdlab.engine.agents import Agent
+from tdlab.engine.python_runner import Featurizer, make_env
+from tdlab.errors import UserError
+from tdlab.experiment.config import Study
+from tdlab.experiment.study import expand
+from tdlab.learners import td
+from tdlab.results import rundir
+from tdlab.results.results import Results
+
+
+@dataclass
+class TrainedAgent:
+    """A trained agent: its settings, learned weights, and a greedy policy."""
+
+    index: int
+    study: Study
+    label: str
+    w: np.ndarray
+    _featurize: Featurizer
+
+    def q_values(self, observation) -> np.ndarray:
+        """``q(s, a)`` for every action ``a`` at observation ``s``."""
+        x = np.zeros(self.w.shape[1] if self.study.learner.kind == "linear" else 1)
+        s = self._featurize(observation, x)
+        q = np.zeros(self.w.shape[0])
+        if self.study.learner.kind == "linear":
+            td.linear_q(self.w, x, q)
+        else:
+            td.tabular_q(self.w, s, q)
+        return q
+
+    def act(self, observation) -> int:
+        """The greedy action (the lowest index among equal values, so it is reproducible)."""
+        return int(np.argmax(self.q_values(observation)))
+
+    def make_env(self, render_mode: str | None = None) -> gym.Env:
+        """The agent's Gymnasium environment, with its step cap and keyword arguments."""
+        return make_env(self.study, render_mode=render_mode)
+
+    def run_episode(self, env: gym.Env, seed: int | None = None, on_step=None) -> tuple[float, int]:
+        """One greedy episode on ``env``; ``on_step(env)`` is called after reset and every step."""
+        obs, _ = env.reset(seed=seed)
+        if on_step is not None:
+            on_step(env)
+        G, t = 0.0, 0
+        while True:
+            obs, reward, terminated, truncated, _ = env.step(self.act(obs))
+            G += float(reward)
+            t += 1
+            if on_step is not None:
+                on_step(env)
+            if terminated or truncated:
+                return G, t
+
+
+def load_agent(directory: str | Path, agent: int) -> TrainedAgent:
+    """Agent ``agent`` of the run folder ``directory``, ready to act."""
+    results = Results.load(directory)
+    n_agents = len(results.agents)
+    if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)) or not 0 <= agent < n_agents:
+        raise UserError(f"--agent: {agent} is out of range (the run has agents 0 … {n_agents - 1})")
+    if f"{agent}/w" not in results.learned:
+        raise UserError(f"{directory}: {rundir.LEARNED_FILE} holds no weights for agent {agent}")
+    row = results.agents.loc[results.agents["agent"] == agent].iloc[0]
+    _, configurations = expand(results.config)
+    configuration = configurations[int(row["config"])]
+    w = results.learned[f"{agent}/w"]
+    shell = Agent(index=agent, seed_index=int(row["seed"]), configuration=configuration, n_actions=w.shape[0],
+                  obs_dim=0, w=w, rng=np.ones(4, dtype=np.uint64),
+                  unit_W=results.learned.get(f"{agent}/unit_W", np.zeros((0, 0))),
+                  unit_b=results.learned.get(f"{agent}/unit_b", np.zeros(0)))
+    return TrainedAgent(index=agent, study=configuration.study, label=configuration.label, w=w,
+                        _featurize=Featurizer(shell))

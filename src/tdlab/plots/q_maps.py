@@ -1,0 +1,88 @@
+"""Q-value maps over a 2-D binned state: one panel per action, and the greedy policy.
+
+For each configuration of a tabular learner on 2-D bins with snapshots, the
+figure has one row per moment (the first and the last snapshot: before and
+after training) and one column per action showing ``Q(s, a)`` over the grid
+(mean over seeds), with the cells where that action is greedy marked by a dot;
+a last column shows the greedy policy map (which action is greedy where).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+
+from tdlab.envs.labels import action_names, observation_labels
+from tdlab.plots.style import plt, save
+from tdlab.plots.value_heatmaps import slug
+
+POLICY_COLOURS = ["#4c72b0", "#dddddd", "#c44e52", "#55a868", "#8172b2", "#ccb974"]
+
+
+def mean_q_grid(tables: list[np.ndarray], bins: list[int]) -> np.ndarray:
+    """Mean over seeds of ``Q[a, s]`` reshaped to ``(actions, bins[0], bins[1])``."""
+    return np.mean([t.reshape((t.shape[0], *bins)) for t in tables], axis=0)
+
+
+def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
+    moments = results.run.get("snapshots") or []
+    written = []
+    if len(moments) < 1:
+        return written
+    chosen = [moments[0], moments[-1]] if len(moments) > 1 else moments
+    for configuration in configurations:
+        study = configuration.study
+        if study.features.kind != "bins" or study.learner.kind != "tabular" or len(study.features.bins) != 2:
+            continue
+        bins, low, high = study.features.bins, study.features.low, study.features.high
+        members = results.agents.loc[results.agents["config"] == configuration.index, "agent"].tolist()
+        grids = []
+        for moment in chosen:
+            tables = [results.snapshots.get(f"{a}/{moment['label']}") for a in members]
+            tables = [t for t in tables if t is not None and np.isfinite(t).all()]
+            grids.append(mean_q_grid(tables, bins) if tables else None)
+        finite = [g for g in grids if g is not None]
+        if not finite:
+            continue
+        n_actions = finite[0].shape[0]
+        names = action_names(study.env.id, n_actions)
+        labels = observation_labels(study.env.id, 2)
+        x_edges = np.linspace(low[0], high[0], bins[0] + 1)
+        y_edges = np.linspace(low[1], high[1], bins[1] + 1)
+        centres_x = (x_edges[:-1] + x_edges[1:]) / 2
+        centres_y = (y_edges[:-1] + y_edges[1:]) / 2
+        fig, axes = plt.subplots(len(chosen), n_actions + 1, squeeze=False, sharex=True, sharey=True,
+                                 figsize=(3.4 * (n_actions + 1) + 0.8, 3.0 * len(chosen) + 0.6),
+                                 constrained_layout=True)
+        policy_cmap = ListedColormap(POLICY_COLOURS[:n_actions])
+        for r, (moment, Q) in enumerate(zip(chosen, grids)):
+            row_title = {"0": "before training"}.get(moment["label"], f"episode {moment['episode']}")
+            if moment["label"] == "end":
+                row_title = "after training"
+            if Q is None:
+                continue
+            greedy = Q.argmax(axis=0)
+            vmin, vmax = float(Q.min()), float(Q.max())
+            for a in range(n_actions):
+                ax = axes[r][a]
+                mesh = ax.pcolormesh(x_edges, y_edges, Q[a].T, vmin=vmin, vmax=vmax, cmap="viridis", shading="flat")
+                gx, gy = np.nonzero(greedy == a)
+                ax.scatter(centres_x[gx], centres_y[gy], s=6, c="white", edgecolors="black", linewidths=0.3)
+                ax.set_title(f"{row_title}: Q(s, {names[a]})", fontsize=8)
+            fig.colorbar(mesh, ax=axes[r][:n_actions].tolist(), shrink=0.9, label="Q")
+            ax = axes[r][n_actions]
+            ax.pcolormesh(x_edges, y_edges, greedy.T, cmap=policy_cmap, vmin=-0.5, vmax=n_actions - 0.5,
+                          shading="flat")
+            ax.set_title(f"{row_title}: greedy action", fontsize=8)
+            handles = [plt.Rectangle((0, 0), 1, 1, color=POLICY_COLOURS[a]) for a in range(n_actions)]
+            ax.legend(handles, names, fontsize=6, loc="upper left")
+        for ax in axes[-1]:
+            ax.set_xlabel(labels[0])
+        for row in axes:
+            row[0].set_ylabel(labels[1])
+        fig.suptitle(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: greedy cells",
+                     fontsize=10)
+        written.append(save(fig, folder / f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"))
+    return written

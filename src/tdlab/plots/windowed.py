@@ -1,0 +1,90 @@
+"""Windowed returns and how far right the car got: the cliff-climber figures.
+
+``plot_windowed_returns``: per configuration, the average, minimum and maximum
+return over consecutive windows of episodes (all seeds pooled), as the study
+reports them.  ``plot_max_position``: the furthest position reached in each
+episode (mean over seeds with a 95% band) with the goal line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from tdlab.plots.learning_curves import curve
+from tdlab.plots.style import plt, save
+
+DEFAULT_WINDOW = 100
+
+
+def window_stats(returns: pd.DataFrame, window: int) -> pd.DataFrame:
+    """Mean, min and max of ``return`` per window of ``window`` training episodes (seeds pooled)."""
+    blocks = (returns["episode"] // window).rename("window")
+    grouped = returns.groupby(blocks)["return"]
+    table = grouped.agg(["mean", "min", "max"])
+    table.index = table.index * window  # the first episode of each window
+    return table
+
+
+def _panels(n: int):
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, squeeze=False, sharex=True, sharey=True,
+                             figsize=(4.6 * cols + 0.6, 3.0 * rows + 0.8))
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat)
+
+
+def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, window: int = DEFAULT_WINDOW,
+                          title: str = "") -> Path:
+    train = episodes[episodes["phase"] == "train"]
+    configs = agents.drop_duplicates("config")
+    fig, axes = _panels(len(configs))
+    for ax, (_, config) in zip(axes, configs.iterrows()):
+        mine = train[train["config"] == config["config"]]
+        stats = window_stats(mine, window)
+        x = stats.index.to_numpy()
+        ax.fill_between(x, stats["min"], stats["max"], color="tab:blue", alpha=0.15, lw=0, label="min – max")
+        ax.plot(x, stats["mean"], color="tab:blue", lw=1.5, label="average")
+        ax.plot(x, stats["min"], color="tab:blue", lw=0.6, ls=":")
+        ax.plot(x, stats["max"], color="tab:blue", lw=0.6, ls=":")
+        ax.set_title(str(config["label"]), fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes:
+        if ax.get_visible():
+            ax.set_xlabel("training episode")
+            ax.set_ylabel("return")
+    fig.suptitle(f"{title} — return per window of {window} episodes (all seeds pooled)", fontsize=10)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def plot_max_position(episodes: pd.DataFrame, agents: pd.DataFrame, goals: dict[int, float], path: Path,
+                      title: str = "") -> Path:
+    """``max_position`` per training episode with the goal line, one panel per configuration."""
+    train = episodes[episodes["phase"] == "train"]
+    configs = agents.drop_duplicates("config")
+    fig, axes = _panels(len(configs))
+    for ax, (_, config) in zip(axes, configs.iterrows()):
+        mine = train[train["config"] == config["config"]]
+        table = mine.pivot(index="agent", columns="episode", values="max_position").dropna().to_numpy()
+        if len(table):
+            x, mean, low, high = curve(table)
+            ax.plot(x, mean, color="tab:green", lw=1.3, label="furthest position (mean over seeds)")
+            ax.fill_between(x, low, high, color="tab:green", alpha=0.2, lw=0)
+        goal = goals.get(int(config["config"]))
+        if goal is not None:
+            ax.axhline(goal, color="crimson", ls="--", lw=1, label=f"goal {goal:g}")
+        rate = mine["success"].mean() if "success" in mine else np.nan
+        ax.set_title(f"{config['label']} — success {rate:.1%}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+        ax.set_xlabel("training episode")
+        ax.set_ylabel("max position")
+    fig.suptitle(f"{title} — furthest position per episode (95% bootstrap band)", fontsize=10)
+    fig.tight_layout()
+    return save(fig, path)
