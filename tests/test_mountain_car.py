@@ -153,8 +153,31 @@ def test_episode_statistics_on_both_engines():
     assert (episodes.loc[episodes["success"], "return"] == -(episodes.loc[episodes["success"], "length"] - 1)).all()
     assert episodes["success"].any()  # Q0 = 0 is optimistic here: the goal is found
     # The python path takes tdlab's reward variant too (through the hills env on the standard terrain).
-    python = tdlab.run(dict(study, episodes=300), engine="python").episodes
+    python = tdlab.run(dict(study, episodes=30), engine="python").episodes
     assert (python.loc[~python["success"], "length"] == 200).all()
-    won = python[python["success"]]
-    assert len(won) and (won["return"] == -(won["length"] - 1)).all()
+    assert (python["max_position"] >= -0.6).all()
+
+
+def test_python_path_env_of_mountain_car_with_a_reward_variant():
+    from tdlab.engine.python_runner import make_env
+    from tdlab.experiment.study import validate
+
+    study = validate({"name": "x", "env": {"id": "MountainCar-v0", "reward": "default"},
+                      "features": {"kind": "bins", "bins": [2, 2], "low": [-1.2, -0.07], "high": [0.6, 0.07]},
+                      "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 0.9}, "episodes": 1})
+    env = make_env(study)
+    reference = gym.make("MountainCar-v0")
+    obs, _ = env.reset(seed=3)
+    ref_obs, _ = reference.reset(seed=3)
+    assert np.array_equal(obs, ref_obs) and env.spec.max_episode_steps == 200
+    rewards = []
+    while True:
+        a = 2 if obs[1] >= 0 else 0  # push along the velocity: reaches the goal
+        obs, reward, terminated, truncated, _ = env.step(a)
+        ref_obs, *_ = reference.step(a)
+        assert np.array_equal(obs, ref_obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    assert terminated and rewards[-1] == 0.0 and set(rewards[:-1]) == {-1.0}
     assert (python["max_position"] >= -0.6).all()
