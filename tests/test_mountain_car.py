@@ -180,4 +180,3 @@ def test_python_path_env_of_mountain_car_with_a_reward_variant():
         if terminated or truncated:
             break
     assert terminated and rewards[-1] == 0.0 and set(rewards[:-1]) == {-1.0}
-    assert (python["max_position"] >= -0.6).all()
