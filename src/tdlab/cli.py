@@ -3,6 +3,7 @@
     tdlab presets                         list the bundled studies
     tdlab run STUDY --out DIR [options]   run a preset or a YAML study
     tdlab plot DIR                        redraw a run folder's figures
+    tdlab render DIR --agent K --out F    a GIF/MP4 of agent K's greedy episodes (or --window)
 
 Bad input ends with one message naming the key and value, exit status 2, and
 nothing written.
@@ -160,6 +161,75 @@ def plot(directory: Path = typer.Argument(..., help="A run folder written by `td
         return
     for path in files:
         out.print(str(path))
+
+
+@app.command()
+def render(
+    directory: Path = typer.Argument(..., help="A run folder written by `tdlab run`."),
+    agent: int = typer.Option(..., "--agent", help="Index of the agent to show (a row of agents.csv)."),
+    episodes: int = typer.Option(1, "--episodes", help="Greedy episodes to record, one after the other."),
+    out_file: Optional[Path] = typer.Option(None, "--out", "-o", help="Video file to write: .gif or .mp4."),
+    seed: int = typer.Option(0, "--seed", help="Episode i (from 0) resets with seed S + i."),
+    fps: Optional[float] = typer.Option(None, "--fps", help="Frames per second (default: the env's render_fps, else 30)."),
+    window: bool = typer.Option(False, "--window", help="Show the episodes live in a window instead of writing --out."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out file."),
+) -> None:
+    """Record (or show) agent K's greedy episodes as a GIF or MP4.
+
+    An episode of T steps gives T + 1 frames: the frame after reset, then one
+    after each step.  N episodes follow each other, Σ (T_i + 1) frames in all,
+    each captioned with its episode and step.
+    """
+    from tdlab.agent import load_agent
+    from tdlab import video
+
+    try:
+        if out_file is None and not window:
+            raise UserError("--out: give a video file (.gif or .mp4), or pass --window to watch live")
+        if out_file is not None and window:
+            raise UserError(f"--out {out_file} and --window: choose one (a file, or a live window)")
+        if episodes < 1:
+            raise UserError(f"--episodes: needs at least 1 (got {episodes})")
+        if out_file is not None:
+            video.video_format(out_file)
+            if out_file.exists() and not force:
+                raise UserError(f"--out {out_file}: the file exists; choose another name or pass --force to replace it")
+        if fps is not None:
+            video.check_fps(fps, out_file)
+        trained = load_agent(directory, agent)
+        video.require_render_mode(trained, "human" if window else "rgb_array")
+    except UserError as exc:
+        _fail(str(exc))
+        return
+
+    try:
+        if window:
+            recorded = video.show_episodes(trained, episodes, seed=seed, fps=fps)
+        else:
+            assert out_file is not None
+            if fps is None:
+                env = trained.make_env(render_mode=None)
+                fps = float(env.metadata.get("render_fps") or 30)
+                env.close()
+                fps = min(fps, video.GIF_MAX_FPS) if video.video_format(out_file) == "GIF" else fps
+            with video.VideoWriter(out_file, fps) as writer:
+                recorded = video.record_episodes(trained, episodes, seed=seed, on_frame=writer.append)
+    except KeyboardInterrupt:
+        console.print("[yellow]interrupted: no video was written[/]")
+        raise typer.Exit(130)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+
+    table = Table(title=f"agent {agent} ({trained.label}), greedy", header_style="bold")
+    for column in ("episode", "seed", "return", "steps"):
+        table.add_column(column, justify="right")
+    for i, episode in enumerate(recorded):
+        table.add_row(str(i), str(episode.seed), f"{episode.episode_return:g}", str(episode.steps))
+    out.print(table)
+    if not window:
+        out.print(f"wrote {out_file} ({writer.n_frames} frames at {fps:g} fps)", soft_wrap=True, markup=False,
+                  highlight=False)
 
 
 def main() -> None:

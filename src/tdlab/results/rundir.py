@@ -49,6 +49,9 @@ def staged_folder(directory: str | Path, force: bool = False) -> Iterator[Path]:
     target = check_target(directory, force).resolve()
     target.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    stage.chmod(0o777 & ~umask)  # mkdtemp makes it private; the run folder gets the usual permissions
     try:
         yield stage
         if target.exists():
