@@ -74,3 +74,19 @@ def test_a_reloaded_agent_acts_greedily_on_its_learned_table(mountaincar_run):
     assert 1 <= t <= 200 and G <= 0
     with pytest.raises(tdlab.UserError, match="--agent: 4 is out of range"):
         load_agent(mountaincar_run, 4)
+
+
+@pytest.mark.parametrize("assignment, named", [
+    ("env.terrain=[]", "env.terrain"),
+    ("env.terrain=[[0.0, 0.5, 1.0], [1.0, 0.5, 0.5]]", "overlap"),
+    ("env.terrain=[[0.0, .nan, 1.0]]", "finite"),
+    ("env.goal_position=9.0", "9.0"),
+    ("env.reward=sparse", "sparse"),
+    ("env.terrain=alps", "alps"),
+])
+def test_bad_hills_settings_exit_2_and_write_nothing(tmp_path, assignment, named):
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["run", "mountaincar-hills", "--out", str(out), "--set", assignment])
+    assert result.exit_code == 2, result.output
+    assert named in result.output and "Traceback" not in result.output
+    assert not out.exists() and list(tmp_path.iterdir()) == []
