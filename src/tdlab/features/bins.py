@@ -2,8 +2,9 @@
 
 Dimension j is cut into ``n_j`` equal bins over ``[low_j, high_j]``; a value
 outside the bounds falls into the edge bin (velocities are unbounded, so the
-bounds are a choice and values are clipped).  The table index is the
-row-major (C-order) flattening of the per-dimension bin indices.
+bounds are a choice and values are clipped).  Bin ``k`` is
+``[low + k·width, low + (k+1)·width)``.  The table index is the row-major
+(C-order) flattening of the per-dimension bin indices.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ def bin_index(obs, low, high, count):
     index = 0
     for j in range(obs.shape[0]):
         n = count[j]
-        k = int((obs[j] - low[j]) / (high[j] - low[j]) * n) if obs[j] > low[j] else 0
+        # (x − low)·n / (high − low): multiplying first puts values on an edge (e.g. 100 on
+        # [0, 300] in 3 bins) exactly on it, so thresholds such as the thesis' hold exactly.
+        k = int((obs[j] - low[j]) * n / (high[j] - low[j])) if obs[j] > low[j] else 0
         if k >= n:
             k = n - 1
         index = index * n + k
