@@ -28,7 +28,7 @@ def reference(agent, study, bootstrap_terminal=False, bootstrap_truncation=True)
     rng = kernel_state(study.seed, agent.seed_index)
     WT = np.ascontiguousarray(agent.unit_W.T)
     act = ACTIVATION_CODE[study.features.activation]
-    kind, params = encode(study.exploration.epsilon)
+    kind, params = encode(study.exploration.epsilon, study.episodes)
     sarsa = study.learner.rule == "sarsa"
     alpha, gamma = study.learner.alpha, study.learner.gamma
     cap = study.env.max_episode_steps

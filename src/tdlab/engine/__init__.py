@@ -82,7 +82,7 @@ def build_agents(configurations: list[Configuration], engine: Engine = "auto") -
             spec = COMPILED_ENVS[study.env.id]
             spec.params(study.env.id, study.env.kwargs)  # refuse unknown keyword arguments now
             n_discrete = spec.n_discrete(study.env.kwargs) if spec.n_discrete else None
-            obs_dim, n_actions = spec.obs_dim, spec.n_actions
+            obs_dim, n_actions = spec.observation_dim(study.env.kwargs), spec.n_actions
         else:
             obs_dim, n_actions, n_discrete = _spaces(study)
         _check_features(study, obs_dim, n_discrete)
@@ -99,7 +99,7 @@ def simulate(agents: list[Agent], compiled: list[bool], progress: Progress | Non
     groups: dict[tuple, list[int]] = defaultdict(list)
     for agent, on_kernel in zip(agents, compiled):
         if on_kernel:
-            signature = (agent.study.env.id, agent.study.features.kind, agent.w.shape, agent.unit_W.shape)
+            signature = (agent.study.env.id, agent.study.features.kind, agent.w.shape, agent.unit_W.shape, agent.obs_dim)
             groups[signature].append(agent.index)
     for signature, rows in groups.items():
         run_compiled([agents[r] for r in rows], COMPILED_ENVS[signature[0]], log, np.array(rows), progress)

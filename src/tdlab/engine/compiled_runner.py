@@ -37,17 +37,18 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     n_test = np.array([s.test_episodes for s in studies], dtype=np.int64)
     max_steps = np.array([s.env.max_episode_steps or env.default_max_episode_steps for s in studies], dtype=np.int64)
     env_params = _stack([env.params(s.env.id, s.env.kwargs) for s in studies])
+    obs_dim = agents[0].obs_dim
 
     features = first.features
     if isinstance(features, RandomUnitsFeatures):
         feat_kind, learner_kind = kernel.FEATURES_RANDOM_UNITS, kernel.LINEAR
         unit_W = _stack([a.unit_W.T for a in agents])  # (N, D, units): see random_units.compute
         unit_b = _stack([a.unit_b for a in agents])
-        low = high = np.zeros((n, env.obs_dim))
-        count = np.ones((n, env.obs_dim), dtype=np.int64)
+        low = high = np.zeros((n, obs_dim))
+        count = np.ones((n, obs_dim), dtype=np.int64)
     else:
         learner_kind = kernel.TABULAR
-        unit_W = np.zeros((n, env.obs_dim, 0))
+        unit_W = np.zeros((n, obs_dim, 0))
         unit_b = np.zeros((n, 0))
         if isinstance(features, BinsFeatures):
             feat_kind = kernel.FEATURES_BINS
@@ -56,13 +57,15 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
             count = _stack([np.asarray(s.features.bins) for s in studies], dtype=np.int64)
         else:
             feat_kind = kernel.FEATURES_DISCRETE
-            low = high = np.zeros((n, env.obs_dim))
-            count = np.ones((n, env.obs_dim), dtype=np.int64)
+            low = high = np.zeros((n, obs_dim))
+            count = np.ones((n, obs_dim), dtype=np.int64)
     activation = np.array([a.activation_code for a in agents], dtype=np.int64)
     rule = np.array([RULE_CODE[s.learner.rule] for s in studies], dtype=np.int64)
-    alpha = np.array([s.learner.alpha for s in studies])
+    alphas = [schedules.encode(s.learner.alpha, s.episodes) for s in studies]
+    alpha_kind = np.array([k for k, _ in alphas], dtype=np.int64)
+    alpha_params = _stack([p for _, p in alphas])
     gamma = np.array([s.learner.gamma for s in studies])
-    encoded = [schedules.encode(s.exploration.epsilon) for s in studies]
+    encoded = [schedules.encode(s.exploration.epsilon, s.episodes) for s in studies]
     eps_kind = np.array([k for k, _ in encoded], dtype=np.int64)
     eps_params = _stack([p for _, p in encoded])
     w = _stack([a.w for a in agents])
@@ -85,9 +88,9 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
                 agent.take_snapshots(start, w[k])
         kernel.run_population(
             start, stop, n_train, n_test, max_steps,
-            env.kind, env_params, env.obs_dim,
+            env.kind, env_params, obs_dim,
             feat_kind, unit_W, unit_b, activation, low, high, count,
-            learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+            learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
             w, rng, ret, length, eps_out, stats_out, diverged_at, order,
         )  # fmt: skip
         if progress is not None:

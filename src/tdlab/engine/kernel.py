@@ -76,7 +76,7 @@ def run_agent(
     ep_start, ep_stop, n_train, n_test, max_steps,
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
-    learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+    learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
     w, rng, ret, length, eps_out, stats_out,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1.
@@ -96,6 +96,7 @@ def run_agent(
     for e in range(ep_start, min(ep_stop, n_train + n_test)):
         training = e < n_train
         epsilon = epsilon_at(eps_kind, eps_params, e) if training else 0.0
+        alpha = epsilon_at(alpha_kind, alpha_params, e)  # α follows its schedule too
         env_reset(env_kind, env_params, state, obs, rng)
         env_stats_reset(env_kind, state, stats)
         s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
@@ -105,7 +106,7 @@ def run_agent(
         t = 0
         while True:
             reward, terminated = env_step(env_kind, env_params, state, a, obs)
-            env_stats_update(env_kind, state, terminated, stats)
+            env_stats_update(env_kind, env_params, state, terminated, stats)
             t += 1
             G += reward
             truncated = (not terminated) and t >= max_steps
@@ -144,7 +145,7 @@ def run_population(
     ep_start, ep_stop, n_train, n_test, max_steps,
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
-    learner_kind, rule, alpha, gamma, eps_kind, eps_params,
+    learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
     w, rng, ret, length, eps_out, stats_out, diverged_at, order,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
@@ -161,7 +162,7 @@ def run_population(
             ep_start, ep_stop, n_train[i], n_test[i], max_steps[i],
             env_kind, env_params[i], obs_dim,
             feat_kind, W[i], b[i], activation[i], low[i], high[i], count[i],
-            learner_kind, rule[i], alpha[i], gamma[i], eps_kind[i], eps_params[i],
+            learner_kind, rule[i], alpha_kind[i], alpha_params[i], gamma[i], eps_kind[i], eps_params[i],
             w[i], rng[i], ret[i], length[i], eps_out[i], stats_out[i],
         )  # fmt: skip
 

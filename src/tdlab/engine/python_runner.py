@@ -68,6 +68,12 @@ def _state_of(env: gym.Env) -> np.ndarray:
     return np.asarray(env.unwrapped.state, dtype=np.float64).reshape(-1)
 
 
+def _params_of(env: gym.Env, compiled, study) -> np.ndarray:
+    """The kernel parameters of a tdlab env (its own), or built from the study's keyword arguments."""
+    params = getattr(env.unwrapped, "params", None)
+    return params if params is not None else compiled.params(study.env.id, study.env.kwargs)
+
+
 def _values(linear: bool, w, x, s, q) -> None:
     if linear:
         td.linear_q(w, x, q)
@@ -82,8 +88,9 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     featurize = Featurizer(agent)
     linear = study.learner.kind == "linear"
     rule = td.RULE_CODE[study.learner.rule]
-    alpha, gamma = study.learner.alpha, study.learner.gamma
-    eps_kind, eps_params = encode(study.exploration.epsilon)
+    gamma = study.learner.gamma
+    alpha_kind, alpha_params = encode(study.learner.alpha, study.episodes)
+    eps_kind, eps_params = encode(study.exploration.epsilon, study.episodes)
     w, rng = agent.w, agent.rng
     n_dense = w.shape[1] if linear else 1
     x, x_next = np.zeros(n_dense), np.zeros(n_dense)
@@ -93,11 +100,13 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     compiled = COMPILED_ENVS.get(study.env.id)
     stat_names = compiled.stats if compiled else ()
     stats = np.zeros(len(stat_names))
+    stat_params = _params_of(env, compiled, study) if stat_names else None
     try:
         for e in range(study.episodes + study.test_episodes):
             agent.take_snapshots(e)
             training = e < study.episodes
             epsilon = float(epsilon_at(eps_kind, eps_params, e)) if training else 0.0
+            alpha = float(epsilon_at(alpha_kind, alpha_params, e))
             obs, _ = env.reset(seed=seed)
             seed = None
             if stat_names:
@@ -110,7 +119,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                 obs, reward, terminated, truncated, _ = env.step(a)
                 reward = float(reward)
                 if stat_names:
-                    env_stats_update(compiled.kind, _state_of(env), terminated, stats)
+                    env_stats_update(compiled.kind, stat_params, _state_of(env), terminated, stats)
                 t += 1
                 G += reward
                 s_next = featurize(obs, x_next)

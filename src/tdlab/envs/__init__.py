@@ -13,6 +13,7 @@ import gymnasium as gym
 TDLAB_ENVS = {
     "tdlab/Chain-v0": ("tdlab.envs.chain:ChainEnv", 100),
     "tdlab/MountainCarHills-v0": ("tdlab.envs.mountain_car:MountainCarHillsEnv", 500),
+    "tdlab/CollisionAvoidance-v0": ("tdlab.envs.robot:CollisionAvoidanceEnv", 1000),
 }
 
 

@@ -14,11 +14,12 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from tdlab.envs import cartpole, chain, mountain_car
+from tdlab.envs import cartpole, chain, mountain_car, robot
 
 CARTPOLE = 0
 CHAIN = 1
 MOUNTAIN_CAR = 2
+ROBOT = 3
 
 #: Largest state vector of any kernel (the engine allocates this much per agent).
 MAX_STATE_DIM = 8
@@ -39,6 +40,11 @@ class CompiledEnv:
     n_discrete: Callable[[dict], int] | None = None
     #: Per-episode statistics the kernel records (extra columns of the episodes table).
     stats: tuple[str, ...] = ()
+    #: For an observation whose length depends on the keyword arguments (the robot's rays).
+    obs_dim_of: Callable[[dict], int] | None = None
+
+    def observation_dim(self, kwargs: dict) -> int:
+        return self.obs_dim_of(kwargs) if self.obs_dim_of else self.obs_dim
 
     def params(self, env_id: str, kwargs: dict) -> np.ndarray:
         """The kernel's parameter vector; unknown keyword arguments are refused."""
@@ -78,6 +84,13 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
         kwargs=("terrain", "min_position", "max_position", "max_speed", "goal_position", "goal_velocity", "reward"),
         stats=mountain_car.STATS,
     ),
+    "tdlab/CollisionAvoidance-v0": CompiledEnv(
+        kind=ROBOT, obs_dim=len(robot.THESIS_RAYS) + 2, n_actions=robot.N_ACTIONS, default_max_episode_steps=1000,
+        make_params=robot.make_params,
+        kwargs=("map", "rays", "ray_range", "ray_step", "speed", "turn", "reward_move", "reward_target",
+                "reward_wall"),
+        stats=robot.STATS, obs_dim_of=robot.obs_dim_of,
+    ),
 }
 
 #: Largest number of per-episode statistics of any kernel.
@@ -96,6 +109,9 @@ def env_reset(kind, params, state, obs, rng):
     elif kind == MOUNTAIN_CAR:
         mountain_car.reset(params, state, rng)
         mountain_car.observe(state, obs)
+    elif kind == ROBOT:
+        robot.reset(params, state, rng)
+        robot.observe(params, state, obs)
 
 
 @njit(cache=True)
@@ -113,6 +129,10 @@ def env_step(kind, params, state, action, obs):
         reward, terminated = mountain_car.step(params, state, action)
         mountain_car.observe(state, obs)
         return reward, terminated
+    if kind == ROBOT:
+        reward, terminated = robot.step(params, state, action)
+        robot.observe(params, state, obs)
+        return reward, terminated
     return 0.0, True
 
 
@@ -121,14 +141,16 @@ def env_stats_reset(kind, state, stats):
     """Start the per-episode statistics of kernel ``kind`` (see ``CompiledEnv.stats``)."""
     if kind == MOUNTAIN_CAR:
         mountain_car.stats_reset(state, stats)
-    elif kind == CHAIN:
+    elif kind == CHAIN or kind == ROBOT:
         stats[0] = 0.0
 
 
 @njit(cache=True)
-def env_stats_update(kind, state, terminated, stats):
+def env_stats_update(kind, params, state, terminated, stats):
     """Fold one step into the per-episode statistics."""
     if kind == MOUNTAIN_CAR:
         mountain_car.stats_update(state, terminated, stats)
     elif kind == CHAIN and terminated:
         stats[0] = 1.0
+    elif kind == ROBOT:
+        robot.stats_update(params, state, terminated, stats)

@@ -62,7 +62,24 @@ class GlieSchedule(Strict):
     b: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 
 
-Schedule = Annotated[Union[ConstantSchedule, ExponentialSchedule, GlieSchedule], Field(discriminator="kind")]
+class DecreasingSchedule(Strict):
+    """ε_k = value · (1 − 1/N)^k: multiplied by (1 − 1/N) after each of the N training episodes."""
+
+    kind: Literal["decreasing"]
+    value: Probability
+    n: Annotated[int, Field(ge=2)] | None = None  # default: the number of training episodes
+
+
+class DecreasingStepSize(Strict):
+    """α_k = value · (1 − 1/N)^k, the thesis' "decreasing parameter" option for the step size."""
+
+    kind: Literal["decreasing"]
+    value: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    n: Annotated[int, Field(ge=2)] | None = None
+
+
+Schedule = Annotated[Union[ConstantSchedule, ExponentialSchedule, GlieSchedule, DecreasingSchedule],
+                     Field(discriminator="kind")]
 
 
 class Exploration(Strict):
@@ -106,9 +123,14 @@ class RandomUnitsFeatures(Strict):
 
 
 class BinsFeatures(Strict):
-    """An equal-width grid over the observation; values outside the bounds are clipped."""
+    """An equal-width grid over the observation; values outside the bounds are clipped.
+
+    ``preset: thesis`` fills ``bins``/``low``/``high`` with the thesis' robot
+    discretisation for the environment's rays (see ``features.bins.thesis_grid``).
+    """
 
     kind: Literal["bins"]
+    preset: Literal["thesis"] | None = None
     bins: list[Annotated[int, Field(ge=1)]]
     low: list[float]
     high: list[float]
@@ -158,7 +180,7 @@ class Learner(Strict):
 
     kind: Literal["linear", "tabular"]
     rule: Literal["q_learning", "sarsa"] = "q_learning"
-    alpha: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    alpha: Union[Annotated[float, Field(gt=0.0, allow_inf_nan=False)], DecreasingStepSize]
     gamma: Probability
     q_init: Union[Annotated[float, Field(allow_inf_nan=False)], UniformInit] = 0.0
 
@@ -199,6 +221,23 @@ class Study(Strict):
             if isinstance(moment, int) and moment > self.episodes:
                 raise ValueError(f"snapshots: episode {moment} is past the last training episode ({self.episodes})")
         return self
+
+    @model_validator(mode="before")
+    @classmethod
+    def _expand_feature_preset(cls, data):
+        """``features: {kind: bins, preset: thesis}`` → the thesis grid for the env's rays."""
+        if not isinstance(data, dict):
+            return data
+        features, env = data.get("features"), data.get("env")
+        if isinstance(features, dict) and features.get("kind") == "bins" and features.get("preset") == "thesis":
+            from tdlab.envs.robot import THESIS_RAYS
+            from tdlab.features.bins import thesis_grid
+
+            env = env if isinstance(env, dict) else {}
+            rays = env.get("rays", THESIS_RAYS)
+            grid = thesis_grid(len(rays) if isinstance(rays, (list, tuple)) else 0, env.get("ray_range", 300.0))
+            data = {**data, "features": {**grid, **features}}
+        return data
 
     @model_validator(mode="after")
     def _learner_matches_features(self):

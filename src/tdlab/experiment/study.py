@@ -213,6 +213,8 @@ def readable(value: Any) -> Any:
             return f"exp {value['init']}×{value['factor']}^k, min {value.get('min', 0.0)}"
         if kind == "glie" and "b" in value:
             return f"glie b={value['b']}"
+        if kind == "decreasing" and "value" in value:
+            return f"decreasing {value['value']}×(1−1/N)^k" + (f", N={value['n']}" if value.get("n") else "")
         args = ", ".join(f"{k}={v}" for k, v in value.items() if k != "kind")
         return f"{kind}({args})" if kind else args
     if isinstance(value, (list, tuple)):

@@ -11,6 +11,27 @@ from __future__ import annotations
 
 from numba import njit
 
+#: The thesis' discretisation of the robot's observation (see :func:`thesis_grid`).
+THESIS_RAY_LEVELS = 3
+THESIS_DISTANCE_LEVELS = (100.0, 200.0, 300.0, 400.0)  # → 5 levels
+THESIS_ANGLE_THRESHOLD = 45.0  # degrees → 2 levels
+
+
+def thesis_grid(n_rays: int, ray_range: float = 300.0) -> dict:
+    """``bins``/``low``/``high`` reproducing the thesis state for ``n_rays`` rays.
+
+    Each ray → 3 levels ``[0, 100), [100, 200), [200, 300]`` (thirds of the
+    range); the distance to the target point → 5 levels with thresholds 100,
+    200, 300, 400 px (equal bins of 100 over [0, 500], larger values clipped
+    into the last); the angle → 2 levels, below 45° and from 45° on (two bins
+    over [−90°, 180°], whose edge is 45°; values outside are clipped).
+    """
+    return {
+        "bins": [THESIS_RAY_LEVELS] * n_rays + [len(THESIS_DISTANCE_LEVELS) + 1, 2],
+        "low": [0.0] * n_rays + [0.0, 2 * THESIS_ANGLE_THRESHOLD - 180.0],
+        "high": [float(ray_range)] * n_rays + [500.0, 180.0],
+    }
+
 
 @njit(cache=True)
 def bin_index(obs, low, high, count):

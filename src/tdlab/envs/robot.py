@@ -1,0 +1,247 @@
+"""Collision avoidance for a two-wheeled robot: ``tdlab/CollisionAvoidance-v0``.
+
+A car (35 × 35 px) drives in an arena of walls (a map file, see
+:mod:`tdlab.envs.arena`) and must reach a target zone without touching a wall,
+sensing the walls with range rays (undergraduate thesis; the real robot had
+ultrasonic sensors).
+
+| Action | Meaning                                        |
+|--------|------------------------------------------------|
+| 0      | forward: move ``speed`` px straight            |
+| 1      | left: turn the heading by +``turn``°, then move |
+| 2      | right: turn the heading by −``turn``°, then move |
+
+Motion: the heading h is in degrees, 0 = up (−y), positive = counter-clockwise
+(left); the car's centre moves by ``speed · (−sin h, −cos h)``.
+
+Observation (floats): ``[ray_1 … ray_n, distance_to_target, angle_to_target_deg]``.
+Ray i starts at the car's centre at angle ``h + rays[i]`` and is sampled every
+``ray_step`` px up to ``ray_range``; its value is the distance of the first
+sample inside a wall (or outside the arena), else ``ray_range``.  The distance
+is from the car's centre to the map's ``target_point``; the angle is
+``atan2(dx, dy)`` in degrees with ``(dx, dy) = car − target_point``.
+
+Rewards: −0.1 per move; +10 when the car's rectangle overlaps the target zone
+(the episode ends, a success); −10 when it overlaps a wall or leaves the arena
+(the episode ends).  Arrival is checked first.  The car's rectangle stays
+axis-aligned (it is square).  Truncation: the step cap (default 1,000).
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from numba import njit
+
+from tdlab.envs.arena import Arena, load_arena
+
+STATE_DIM = 3  # x, y, heading (degrees)
+N_ACTIONS = 3
+ACTION_NAMES = ("forward", "left", "right")
+MAX_RAYS = 8
+MAX_WALLS = 32
+THESIS_RAYS = (-60.0, 0.0, 60.0)
+STATS = ("success",)
+
+(P_N_RAYS, P_RANGE, P_STEP, P_SPEED, P_TURN, P_CAR_W, P_CAR_H, P_START_X, P_START_Y, P_START_H,
+ P_TARGET_X, P_TARGET_Y, P_TARGET_W, P_TARGET_H, P_POINT_X, P_POINT_Y, P_R_MOVE, P_R_TARGET, P_R_WALL,
+ P_ARENA_W, P_ARENA_H, P_N_WALLS) = range(22)
+P_RAYS = 22
+P_WALLS = P_RAYS + MAX_RAYS
+N_PARAMS = P_WALLS + 4 * MAX_WALLS
+
+
+def _finite(value, key: str) -> float:
+    from tdlab.errors import UserError
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise UserError(f"env.{key}: needs a finite number (got {value!r})")
+    return float(value)
+
+
+def make_params(map=None, rays=THESIS_RAYS, ray_range=300.0, ray_step=4.0, speed=5.0, turn=10.0,
+                reward_move=-0.1, reward_target=10.0, reward_wall=-10.0) -> np.ndarray:
+    """The kernel's parameter vector from the environment's keyword arguments (validated)."""
+    from tdlab.errors import UserError
+
+    arena = map if isinstance(map, Arena) else load_arena(map)
+    if not isinstance(rays, (list, tuple)) or not 1 <= len(rays) <= MAX_RAYS:
+        raise UserError(f"env.rays: needs 1 to {MAX_RAYS} angles in degrees (got {rays!r})")
+    angles = [_finite(a, f"rays.{i}") for i, a in enumerate(rays)]
+    ray_range, ray_step = _finite(ray_range, "ray_range"), _finite(ray_step, "ray_step")
+    if ray_range <= 0 or ray_step <= 0 or ray_step > ray_range:
+        raise UserError(f"env.ray_step: needs 0 < ray_step ≤ ray_range (got ray_step={ray_step}, ray_range={ray_range})")
+    speed, turn = _finite(speed, "speed"), _finite(turn, "turn")
+    if speed <= 0:
+        raise UserError(f"env.speed: must be > 0 (got {speed})")
+    if len(arena.walls) > MAX_WALLS:
+        raise UserError(f"env.map: at most {MAX_WALLS} walls (got {len(arena.walls)})")
+    params = np.zeros(N_PARAMS)
+    params[:P_RAYS] = (
+        len(angles), ray_range, ray_step, speed, turn, *arena.car, *arena.start, *arena.target,
+        *arena.target_point, _finite(reward_move, "reward_move"), _finite(reward_target, "reward_target"),
+        _finite(reward_wall, "reward_wall"), arena.width, arena.height, len(arena.walls),
+    )
+    params[P_RAYS:P_RAYS + len(angles)] = angles
+    for i, wall in enumerate(arena.walls):
+        params[P_WALLS + 4 * i: P_WALLS + 4 * i + 4] = wall
+    return params
+
+
+def obs_dim_of(kwargs: dict) -> int:
+    """Observation length: one value per ray, then distance and angle."""
+    return len(kwargs.get("rays", THESIS_RAYS)) + 2
+
+
+@njit(cache=True)
+def reset(params, state, rng):
+    """The map's start pose (deterministic)."""
+    state[0] = params[P_START_X]
+    state[1] = params[P_START_Y]
+    state[2] = params[P_START_H]
+
+
+@njit(cache=True)
+def _blocked(params, px, py):
+    """Whether point (px, py) is inside a wall or outside the arena."""
+    if px < 0.0 or py < 0.0 or px >= params[P_ARENA_W] or py >= params[P_ARENA_H]:
+        return True
+    for i in range(int(params[P_N_WALLS])):
+        k = P_WALLS + 4 * i
+        if params[k] <= px < params[k] + params[k + 2] and params[k + 1] <= py < params[k + 1] + params[k + 3]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def ray_distance(params, x, y, angle_deg):
+    """Distance of the first blocked sample along the ray, or the range."""
+    theta = math.radians(angle_deg)
+    dx, dy = -math.sin(theta), -math.cos(theta)
+    step, reach = params[P_STEP], params[P_RANGE]
+    n = int(reach / step + 1e-9)
+    for k in range(1, n + 1):
+        d = k * step
+        if _blocked(params, x + d * dx, y + d * dy):
+            return d
+    return reach
+
+
+@njit(cache=True)
+def observe(params, state, obs):
+    """Rays, distance and angle to the target point (see the module docstring)."""
+    x, y, h = state[0], state[1], state[2]
+    n = int(params[P_N_RAYS])
+    for i in range(n):
+        obs[i] = ray_distance(params, x, y, h + params[P_RAYS + i])
+    dx, dy = x - params[P_POINT_X], y - params[P_POINT_Y]
+    obs[n] = math.sqrt(dx * dx + dy * dy)
+    obs[n + 1] = math.degrees(math.atan2(dx, dy))
+    for j in range(n + 2):  # observed as float32, like every Gymnasium Box observation here
+        obs[j] = np.float64(np.float32(obs[j]))
+
+
+@njit(cache=True)
+def _overlaps(ax, ay, aw, ah, bx, by, bw, bh):
+    return ax < bx + bw and bx < ax + aw and ay < by + bh and by < ay + ah
+
+
+@njit(cache=True)
+def step(params, state, action):
+    """Turn (left/right), move, then check arrival and collision; return ``(reward, terminated)``."""
+    if action == 1:
+        state[2] += params[P_TURN]
+    elif action == 2:
+        state[2] -= params[P_TURN]
+    theta = math.radians(state[2])
+    state[0] += params[P_SPEED] * -math.sin(theta)
+    state[1] += params[P_SPEED] * -math.cos(theta)
+    w, h = params[P_CAR_W], params[P_CAR_H]
+    cx, cy = state[0] - w / 2, state[1] - h / 2
+    if _overlaps(cx, cy, w, h, params[P_TARGET_X], params[P_TARGET_Y], params[P_TARGET_W], params[P_TARGET_H]):
+        return params[P_R_TARGET], True
+    if cx < 0.0 or cy < 0.0 or cx + w > params[P_ARENA_W] or cy + h > params[P_ARENA_H]:
+        return params[P_R_WALL], True
+    for i in range(int(params[P_N_WALLS])):
+        k = P_WALLS + 4 * i
+        if _overlaps(cx, cy, w, h, params[k], params[k + 1], params[k + 2], params[k + 3]):
+            return params[P_R_WALL], True
+    return params[P_R_MOVE], False
+
+
+@njit(cache=True)
+def arrived(params, state):
+    """Whether the car's rectangle overlaps the target zone."""
+    w, h = params[P_CAR_W], params[P_CAR_H]
+    return _overlaps(state[0] - w / 2, state[1] - h / 2, w, h, params[P_TARGET_X], params[P_TARGET_Y],
+                     params[P_TARGET_W], params[P_TARGET_H])
+
+
+@njit(cache=True)
+def stats_update(params, state, terminated, stats):
+    if terminated and arrived(params, state):
+        stats[0] = 1.0
+
+
+class CollisionAvoidanceEnv(gym.Env):
+    """``tdlab/CollisionAvoidance-v0``: the thesis robot on a map file.
+
+    Keyword arguments: ``map`` (a path to a YAML/JSON map; default the thesis
+    arena), ``rays`` (angles relative to the heading, degrees), ``ray_range``,
+    ``ray_step``, ``speed``, ``turn``, ``reward_move``, ``reward_target``,
+    ``reward_wall``.  Steps with the same kernel the compiled engine runs.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        self.map = load_arena(kwargs.pop("map", None))
+        self.params = make_params(self.map, **kwargs)
+        n = int(self.params[P_N_RAYS])
+        diagonal = math.hypot(self.map.width, self.map.height)
+        low = np.array([0.0] * n + [0.0, -180.0], dtype=np.float32)
+        high = np.array([self.params[P_RANGE]] * n + [diagonal, 180.0], dtype=np.float32)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = gym.spaces.Discrete(N_ACTIONS)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} (got {render_mode!r})")
+        self.render_mode = render_mode
+        self.state = np.zeros(STATE_DIM)
+        self._obs = np.zeros(n + 2)
+        self._renderer = None
+
+    def _observation(self):
+        observe(self.params, self.state, self._obs)
+        return self._obs.astype(np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        reset(self.params, self.state, np.ones(4, dtype=np.uint64))
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), {}
+
+    def step(self, action):
+        assert self.action_space.contains(action), f"{action!r} ({type(action)}) invalid"
+        reward, terminated = step(self.params, self.state, int(action))
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), float(reward), bool(terminated), False, {"success": bool(
+            terminated and arrived(self.params, self.state))}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from tdlab.envs.robot_rendering import RobotRenderer
+
+        if self._renderer is None:
+            self._renderer = RobotRenderer(self.map, self.params, self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self.state)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
