@@ -104,8 +104,8 @@ def reset(params, state, rng):
 
 
 @njit(cache=True)
-def _blocked(params, px, py):
-    """Whether point (px, py) is inside a wall or outside the arena."""
+def blocked(params, px, py):
+    """Whether point (px, py) is inside a wall or outside the arena (the definition a ray samples)."""
     if px < 0.0 or py < 0.0 or px >= params[P_ARENA_W] or py >= params[P_ARENA_H]:
         return True
     for i in range(int(params[P_N_WALLS])):
@@ -116,16 +116,53 @@ def _blocked(params, px, py):
 
 
 @njit(cache=True)
+def _segment_meets_rect(x0, y0, dx, dy, reach, rx, ry, rw, rh):
+    """Whether the segment (x0, y0) + t·(dx, dy), t ∈ [0, reach], meets the rectangle (slab test).
+
+    Used only to skip walls a ray cannot touch; the rectangle is padded by
+    1e-6 px so that no sample inside it is ever skipped.
+    """
+    pad = 1e-6
+    t_low, t_high = 0.0, reach
+    for origin, direction, lo, hi in ((x0, dx, rx - pad, rx + rw + pad), (y0, dy, ry - pad, ry + rh + pad)):
+        if abs(direction) < 1e-12:
+            if origin < lo or origin > hi:
+                return False
+        else:
+            t1, t2 = (lo - origin) / direction, (hi - origin) / direction
+            if t1 > t2:
+                t1, t2 = t2, t1
+            t_low, t_high = max(t_low, t1), min(t_high, t2)
+            if t_low > t_high:
+                return False
+    return True
+
+
+@njit(cache=True)
 def ray_distance(params, x, y, angle_deg):
-    """Distance of the first blocked sample along the ray, or the range."""
+    """Distance of the first sample (every ``ray_step`` px) inside a wall or outside the arena, else the range."""
     theta = math.radians(angle_deg)
     dx, dy = -math.sin(theta), -math.cos(theta)
     step, reach = params[P_STEP], params[P_RANGE]
+    n_walls = int(params[P_N_WALLS])
+    candidates = np.empty(n_walls, dtype=np.int64)
+    n_candidates = 0
+    for i in range(n_walls):
+        k = P_WALLS + 4 * i
+        if _segment_meets_rect(x, y, dx, dy, reach, params[k], params[k + 1], params[k + 2], params[k + 3]):
+            candidates[n_candidates] = k
+            n_candidates += 1
+    width, height = params[P_ARENA_W], params[P_ARENA_H]
     n = int(reach / step + 1e-9)
-    for k in range(1, n + 1):
-        d = k * step
-        if _blocked(params, x + d * dx, y + d * dy):
+    for j in range(1, n + 1):
+        d = j * step
+        px, py = x + d * dx, y + d * dy
+        if px < 0.0 or py < 0.0 or px >= width or py >= height:
             return d
+        for c in range(n_candidates):
+            k = candidates[c]
+            if params[k] <= px < params[k] + params[k + 2] and params[k + 1] <= py < params[k + 1] + params[k + 3]:
+                return d
     return reach
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from tdlab.plots.learning_curves import plot_final_returns, plot_learning_curves
 from tdlab.plots.q_maps import plot_q_maps
+from tdlab.plots.success import plot_cumulative_successes, plot_test_success
 from tdlab.plots.value_heatmaps import plot_value_heatmaps
 from tdlab.plots.windowed import DEFAULT_WINDOW, plot_max_position, plot_windowed_returns
 
@@ -30,6 +31,11 @@ def plot_results(results, folder: str | Path) -> list[Path]:
         files.append(plot_max_position(results.episodes, results.agents,
                                        {k: v for k, v in goals.items() if v is not None},
                                        folder / "max_position.png", title))
+    if "success" in results.episodes.columns:
+        files.append(plot_cumulative_successes(results.episodes, results.agents,
+                                               folder / "cumulative_successes.png", title))
+        if "test_success_rate_mean" in results.summary.columns:
+            files.append(plot_test_success(results.summary, folder / "test_success_rate.png", title))
     if results.snapshots:
         files += plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}))
         files += plot_q_maps(results, configurations, folder)

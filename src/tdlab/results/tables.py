@@ -136,5 +136,44 @@ def summary_table(episodes: pd.DataFrame, agents: pd.DataFrame, study_episodes: 
         if np.isfinite(test_values).any():
             test_stats = summarize(test_values)
             row.update({f"test_return_{k}": v for k, v in test_stats.items() if k in ("mean", "ci_low", "ci_high")})
+        if "success" in episodes.columns:
+            row.update(success_summary(train[train["agent"].isin(ids)], episodes[(episodes["phase"] == "test")
+                                       & episodes["agent"].isin(ids)], study_episodes[int(config)]))
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def arrival_metrics(successes: np.ndarray, n_train: int) -> tuple[float, int, float]:
+    """(success rate, episodes before the first arrival, adjusted success rate) of one agent's training.
+
+    The adjusted rate ignores the episodes before the first arrival:
+    successes / (episodes − episodes before the first arrival).  An agent that
+    never arrived has ``n_train`` episodes before its first arrival and rates 0.
+    """
+    successes = np.asarray(successes, dtype=bool)
+    hits = np.flatnonzero(successes)
+    before = int(hits[0]) if hits.size else n_train
+    rate = float(successes.mean()) if successes.size else float("nan")
+    adjusted = float(successes.sum() / (n_train - before)) if n_train > before else 0.0
+    return rate, before, adjusted
+
+
+def success_summary(train: pd.DataFrame, test: pd.DataFrame, n_train: int) -> dict[str, float]:
+    """Success columns of one configuration's summary row (means over seeds, CI of the test rate)."""
+    rates, befores, adjusted = [], [], []
+    for _, mine in train.sort_values("episode").groupby("agent"):
+        rate, before, adj = arrival_metrics(mine["success"].to_numpy(), n_train)
+        rates.append(rate)
+        befores.append(before)
+        adjusted.append(adj)
+    row = {
+        "train_success_rate": float(np.mean(rates)) if rates else float("nan"),
+        "episodes_before_first_arrival": float(np.mean(befores)) if befores else float("nan"),
+        "adjusted_success_rate": float(np.mean(adjusted)) if adjusted else float("nan"),
+    }
+    if len(test):
+        per_seed = test.groupby("agent")["success"].mean().to_numpy(dtype=float)
+        stats = summarize(per_seed)
+        row.update({"test_success_rate_mean": stats["mean"], "test_success_rate_ci_low": stats["ci_low"],
+                    "test_success_rate_ci_high": stats["ci_high"]})
+    return row

@@ -1,0 +1,68 @@
+"""Arrival figures of the robot study: cumulative successes and test success rates.
+
+``plot_cumulative_successes``: for every configuration of a sweep one line —
+the number of arrivals so far at each training episode, mean over seeds with a
+95% bootstrap band.  ``plot_test_success``: the greedy test-phase success rate
+per configuration with its 95% CI.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from tdlab.plots.style import plt, save
+from tdlab.results.stats import bootstrap_ci
+
+MAX_POINTS = 300
+
+
+def cumulative_successes(train: pd.DataFrame) -> np.ndarray:
+    """(seeds × episodes) running count of successes, one row per agent."""
+    table = train.pivot(index="agent", columns="episode", values="success").fillna(False).to_numpy(dtype=float)
+    return np.cumsum(table, axis=1)
+
+
+def plot_cumulative_successes(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, title: str = "") -> Path:
+    train = episodes[episodes["phase"] == "train"]
+    configs = agents.drop_duplicates("config")
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    colours = plt.get_cmap("viridis" if len(configs) > 10 else "tab10")
+    for i, (_, config) in enumerate(configs.iterrows()):
+        mine = train[train["config"] == config["config"]]
+        counts = cumulative_successes(mine)
+        n = counts.shape[1]
+        idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
+        low, high = bootstrap_ci(counts[:, idx])
+        colour = colours(i / max(1, len(configs) - 1)) if len(configs) > 10 else colours(i % 10)
+        ax.plot(idx, counts[:, idx].mean(axis=0), color=colour, lw=1.4, label=str(config["label"]))
+        ax.fill_between(idx, low, high, color=colour, alpha=0.2, lw=0)
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("cumulative successes (arrivals)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    n_seeds = int(agents.groupby("config").size().max())
+    ax.set_title(f"{title} — cumulative successes, mean over {n_seeds} seeds, 95% bootstrap band", fontsize=10)
+    return save(fig, path)
+
+
+def plot_test_success(summary: pd.DataFrame, path: Path, title: str = "") -> Path:
+    labels = summary["label"].astype(str).tolist()
+    rate = summary["test_success_rate_mean"].to_numpy(float)
+    err = np.vstack([rate - summary["test_success_rate_ci_low"], summary["test_success_rate_ci_high"] - rate])
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(labels) + 2), 4.0))
+    x = np.arange(len(labels))
+    ax.bar(x, rate, color="tab:green", alpha=0.8)
+    ax.errorbar(x, rate, yerr=np.nan_to_num(err), fmt="none", ecolor="black", capsize=3, lw=1)
+    for xi, r in zip(x, rate):
+        ax.annotate(f"{r:.0%}", (xi, r), ha="center", va="bottom", fontsize=8, xytext=(0, 3),
+                    textcoords="offset points")
+    ax.set_xticks(x, labels, rotation=30 if len(labels) > 4 else 0, ha="right" if len(labels) > 4 else "center",
+                  fontsize=8)
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel("test-phase success rate (greedy)")
+    ax.grid(alpha=0.3, axis="y")
+    ax.set_title(f"{title} — success rate in the test phase (95% CI over seeds)", fontsize=10)
+    return save(fig, path)
