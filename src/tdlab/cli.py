@@ -4,6 +4,7 @@
     tdlab run STUDY --out DIR [options]   run a preset or a YAML study
     tdlab plot DIR                        redraw a run folder's figures
     tdlab render DIR --agent K --out F    a GIF/MP4 of agent K's greedy episodes (or --window)
+    tdlab export DIR --agent K --out F    agent K's greedy policy as JSON, for tdlab/runtime.py
 
 Bad input ends with one message naming the key and value, exit status 2, and
 nothing written.
@@ -68,6 +69,9 @@ def print_summary(summary) -> None:
     has_test = "test_return_mean" in summary.columns
     if has_test:
         table.add_column("greedy test return", justify="right")
+    has_success = "train_success_rate" in summary.columns
+    if has_success:
+        table.add_column("success train / test", justify="right")
     table.add_column("diverged", justify="right")
     for _, row in summary.iterrows():
         cells = [str(row["label"]), str(row["seeds"]),
@@ -75,6 +79,9 @@ def print_summary(summary) -> None:
                  _format(row["final_return_iqm"])]
         if has_test:
             cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
+        if has_success:
+            test_rate = row.get("test_success_rate_mean", float("nan"))
+            cells.append(f"{row['train_success_rate']:.1%} / " + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
         cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
         table.add_row(*cells)
     out.print(table)
@@ -230,6 +237,43 @@ def render(
     if not window:
         out.print(f"wrote {out_file} ({writer.n_frames} frames at {fps:g} fps)", soft_wrap=True, markup=False,
                   highlight=False)
+
+
+@app.command()
+def export(
+    directory: Path = typer.Argument(..., help="A run folder written by `tdlab run`."),
+    agent: int = typer.Option(..., "--agent", help="Index of the agent to export (a row of agents.csv)."),
+    out_file: Path = typer.Option(..., "--out", "-o", help="Policy file to write (.json)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out file."),
+) -> None:
+    """Write agent K's greedy policy as a self-contained JSON file.
+
+    The file is read by tdlab/runtime.py, one module that needs only the Python
+    standard library (3.8 or newer): copy both onto the target computer and call
+    Policy.load(FILE).act(observation).
+    """
+    from tdlab import runtime
+    from tdlab.export import export_policy
+
+    try:
+        policy = export_policy(directory, agent, out_file, force=force)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+
+    if policy.tabular:
+        grid = f" ({' × '.join(str(n) for n in policy.bins)} bins)" if policy.kind == "bins" else ""
+        size = f"tabular, {policy.n_states:,} states{grid}"
+    else:
+        size = f"linear, {policy.n_features:,} random {policy.activation} units"
+    label = f" ({policy.label})" if policy.label else ""
+    out.print(f"wrote {out_file}: agent {policy.agent}{label} of {policy.study} on {policy.env_id}", soft_wrap=True,
+              markup=False, highlight=False)
+    out.print(f"  {size} × {policy.n_actions} actions: {', '.join(policy.action_names)}", soft_wrap=True,
+              markup=False, highlight=False)
+    out.print(f"  observation: {', '.join(policy.observation_names)}", soft_wrap=True, markup=False, highlight=False)
+    out.print(f"  read it with {Path(runtime.__file__)} (standard library only): "
+              "Policy.load(FILE).act(observation)", soft_wrap=True, markup=False, highlight=False)
 
 
 def main() -> None:

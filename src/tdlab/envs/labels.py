@@ -13,6 +13,7 @@ ACTION_NAMES: dict[str, list[str]] = {
     "MountainCar": ["left", "none", "right"],
     "MountainCarHills": ["left", "none", "right"],
     "Chain": ["left", "right"],
+    "CollisionAvoidance": ["forward", "left", "right"],
 }
 
 
@@ -31,6 +32,8 @@ def _family(env_id: str) -> str:
 def observation_labels(env_id: str, n_dims: int) -> list[str]:
     """Axis labels of an environment's observation (``obs[j]`` where unknown)."""
     family = _family(env_id)
+    if family == "CollisionAvoidance" and n_dims >= 3:
+        return [f"ray {i + 1} (px)" for i in range(n_dims - 2)] + ["distance to target (px)", "angle to target (°)"]
     labels = OBSERVATION_LABELS.get(family) or OBSERVATION_LABELS.get(family.replace("Hills", ""))
     if labels is None or len(labels) != n_dims:
         return [f"obs[{j}]" for j in range(n_dims)]

@@ -41,8 +41,9 @@ def bin_index(obs, low, high, count):
         n = count[j]
         # (x − low)·n / (high − low): multiplying first puts values on an edge (e.g. 100 on
         # [0, 300] in 3 bins) exactly on it, so thresholds such as the thesis' hold exactly.
-        k = int((obs[j] - low[j]) * n / (high[j] - low[j])) if obs[j] > low[j] else 0
-        if k >= n:
-            k = n - 1
+        k = 0
+        if obs[j] > low[j]:
+            scaled = (obs[j] - low[j]) * n / (high[j] - low[j])
+            k = n - 1 if scaled >= n else int(scaled)  # clip before int(): no overflow far outside
         index = index * n + k
     return index

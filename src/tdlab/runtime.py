@@ -1,0 +1,477 @@
+"""Run an exported tdlab policy anywhere: one file, the Python standard library only.
+
+This module imports nothing outside the standard library (no numpy, no tdlab)
+and works on Python 3.8 or newer, so it can be copied alone onto a small
+computer next to a policy file written by ``tdlab export``::
+
+    from runtime import Policy            # or: from tdlab.runtime import Policy
+
+    policy = Policy.load("policy.json")   # PolicyError if the file is malformed
+    a = policy.act([position, velocity])  # index of the greedy action
+    policy.action_names[a]                # e.g. "right"
+    policy.q_values([position, velocity]) # q(s, a) for every action, a list of floats
+
+or from a shell: ``python runtime.py policy.json 0.1 -0.02`` prints the greedy
+action's index and name.
+
+The greedy action is ``argmax_a q(s, a)``; on ties the lowest index wins, as in
+``tdlab.agent.TrainedAgent.act``.  An observation of the wrong length, or with a
+value that is not a finite number, raises :class:`ObservationError`.
+
+Agreement with tdlab
+--------------------
+* Tabular policies (``bins``, ``discrete``) reproduce tdlab bit for bit: the bin
+  of each dimension is computed with the same floating-point operations in the
+  same order as ``tdlab.features.bins.bin_index``, and the Q-table's floats
+  round-trip exactly through JSON, so ``q_values`` and ``act`` equal tdlab's,
+  also far outside the bounds (both clip before converting to an integer).
+* Linear policies (``random_units``) agree to about 1e-12, not bit for bit:
+  tdlab computes ``cos`` with its own vectorised routine (within ~2.2e-16 of
+  ``math.cos``) and sums the dot product ``x(s)ᵀ w_a`` in a re-associated
+  (vectorised) order.  ``act`` therefore equals tdlab's choice except where the
+  two best actions' values are tied to within about ``1e-12 · Σ_i |w[a][i]|``.
+
+The file format (version 1)
+---------------------------
+A JSON object (files are plain ASCII; numbers are written with ``repr`` so
+every float round-trips exactly; NaN and infinities are not allowed)::
+
+    {
+      "format": "tdlab-policy",        exactly this string
+      "version": 1,                    this runtime reads version 1
+      "tdlab_version": "0.1.0",        the tdlab that wrote the file
+      "env_id": "MountainCar-v0",      the Gymnasium environment it was trained on
+      "study": "mountaincar",          the study's name
+      "label": "learner.alpha=0.1",    the configuration's label (optional)
+      "agent": 3,                      the agent's index in its run folder
+      "observation": ["position (m)", "velocity (m/step)"],   one name per dimension
+      "n_actions": 3,
+      "action_names": ["left", "none", "right"],              one name per action
+      "features": {...},               how an observation becomes a state or features
+      "q_table": [[...], ...]          tabular policies: q_table[s][a] = Q(s, a)
+      "weights": [[...], ...]          linear policies:  weights[a][i]
+    }
+
+``features`` is one of
+
+* ``{"kind": "bins", "bins": [n_0, ...], "low": [...], "high": [...]}``: dimension
+  ``j`` is cut into ``n_j`` equal bins over ``[low_j, high_j]``; bin
+  ``k = int((x - low) * n / (high - low))`` if ``x > low`` else 0 (multiplied
+  before dividing, so a value on an edge lands exactly on it), clipped to
+  ``n - 1`` (values outside the bounds fall into the edge bins); the state is
+  the row-major flattening of the bins, ``s = (k_0 · n_1 + k_1) · n_2 + …``, and
+  ``q_table`` has ``n_0 · n_1 · …`` rows of ``n_actions`` values.
+* ``{"kind": "discrete", "n_states": N}``: the observation is the state index
+  itself (an integer ``0 … N-1``, or a one-element sequence holding it);
+  ``observation`` has one name and ``q_table`` has ``N`` rows.
+* ``{"kind": "random_units", "activation": "cos" | "sigmoid" | "tanh", "W": [[...], ...],
+  "b": [...]}``: features ``x_i = f(b_i + Σ_j W[i][j] · s_j)`` (``W`` has one row of
+  ``len(observation)`` numbers per unit, ``b`` one number per unit), and
+  ``q(s, a) = Σ_i weights[a][i] · x_i``; ``weights`` has ``n_actions`` rows of one
+  number per unit.
+
+A tabular file has ``q_table`` and no ``weights``; a linear file the reverse.
+Readers ignore other keys.  Every mistake is reported as :class:`PolicyError`
+naming the field, e.g. ``q_table[7]: has 2 values but n_actions is 3``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import operator
+import sys
+
+FORMAT = "tdlab-policy"
+VERSION = 1
+FEATURE_KINDS = ("bins", "discrete", "random_units")
+ACTIVATIONS = ("cos", "sigmoid", "tanh")
+
+__all__ = ["Policy", "PolicyError", "ObservationError", "FORMAT", "VERSION"]
+
+
+class PolicyError(ValueError):
+    """A policy file (or mapping) that is malformed or inconsistent; the message names the field."""
+
+
+class ObservationError(ValueError):
+    """An observation the policy cannot act on: wrong length, not a number, or not finite."""
+
+
+# ----------------------------------------------------------------------------- checking a file
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _describe(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+class _Checker:
+    """Field checks whose errors name the file and the field."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, field: str, message: str) -> PolicyError:
+        return PolicyError("{}: {}: {}".format(self.source, field, message))
+
+    def get(self, mapping: dict, key: str, where: str = ""):
+        if key not in mapping:
+            raise self.fail(where + key, "missing (a required key of a tdlab-policy file)")
+        return mapping[key]
+
+    def string(self, value, field: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(field, "must be a string (got {})".format(_describe(value)))
+        return value
+
+    def integer(self, value, field: str, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(field, "must be an integer (got {})".format(_describe(value)))
+        if value < minimum:
+            raise self.fail(field, "must be at least {} (got {})".format(minimum, value))
+        return value
+
+    def number(self, value, field: str) -> float:
+        if not _is_number(value):
+            raise self.fail(field, "must be a number (got {})".format(_describe(value)))
+        try:
+            result = float(value)
+        except OverflowError:
+            raise self.fail(field, "must be a finite number (got {})".format(_describe(value))) from None
+        if not math.isfinite(result):
+            raise self.fail(field, "must be a finite number (got {})".format(result))
+        return result
+
+    def array(self, value, field: str, length=None, what: str = "") -> list:
+        if not isinstance(value, list):
+            raise self.fail(field, "must be a list (got {})".format(_describe(value)))
+        if length is not None and len(value) != length:
+            raise self.fail(field, "has {} entries but {}".format(len(value), what or "needs {}".format(length)))
+        if length is None and not value:
+            raise self.fail(field, "must not be empty")
+        return value
+
+    def numbers(self, value, field: str, length=None, what: str = "") -> list:
+        return [self.number(v, "{}[{}]".format(field, i))
+                for i, v in enumerate(self.array(value, field, length, what))]
+
+    def matrix(self, value, field: str, rows: int, rows_what: str, columns: int, columns_what: str) -> list:
+        """A list of ``rows`` lists of ``columns`` finite numbers."""
+        table = self.array(value, field, rows, rows_what)
+        result = []
+        for i, row in enumerate(table):
+            where = "{}[{}]".format(field, i)
+            if not isinstance(row, list):
+                raise self.fail(where, "must be a list (got {})".format(_describe(row)))
+            if len(row) != columns:
+                raise self.fail(where, "has {} values but {}".format(len(row), columns_what))
+            result.append([self.number(v, "{}[{}]".format(where, j)) for j, v in enumerate(row)])
+        return result
+
+
+# ----------------------------------------------------------------------------- the policy
+
+
+def _exp(z: float) -> float:
+    """``e**z``, infinite on overflow like numpy's (``math.exp`` raises instead)."""
+    try:
+        return math.exp(z)
+    except OverflowError:
+        return math.inf
+
+
+def _cos(z: float) -> float:
+    return math.cos(z)
+
+
+def _sigmoid(z: float) -> float:
+    return 1.0 / (1.0 + _exp(-z))
+
+
+def _tanh(z: float) -> float:
+    # The same formula as tdlab's random_units.compute (exact ±1 in the tails).
+    return 1.0 - 2.0 / (_exp(2.0 * z) + 1.0)
+
+
+_ACTIVATION_FUNCTIONS = {"cos": _cos, "sigmoid": _sigmoid, "tanh": _tanh}
+
+
+class Policy:
+    """A greedy policy read from a ``tdlab-policy`` file (see the module docstring)."""
+
+    def __init__(self, data: dict, source: str = "policy"):
+        """Check ``data`` (a parsed policy file) and build the policy; :class:`PolicyError` if it is bad."""
+        check = _Checker(source)
+        if not isinstance(data, dict):
+            raise PolicyError("{}: the top level must be a JSON object (got {})".format(source, type(data).__name__))
+        fmt = check.get(data, "format")
+        if fmt != FORMAT:
+            raise check.fail("format", "expected {!r} (got {})".format(FORMAT, _describe(fmt)))
+        version = check.get(data, "version")
+        if isinstance(version, bool) or not isinstance(version, int) or version != VERSION:
+            raise check.fail("version", "this runtime reads version {} (got {})".format(VERSION, _describe(version)))
+
+        self.tdlab_version = check.string(check.get(data, "tdlab_version"), "tdlab_version")
+        self.env_id = check.string(check.get(data, "env_id"), "env_id")
+        self.study = check.string(check.get(data, "study"), "study")
+        self.label = check.string(data["label"], "label") if "label" in data else ""
+        self.agent = check.integer(check.get(data, "agent"), "agent", 0)
+        self.n_actions = check.integer(check.get(data, "n_actions"), "n_actions", 1)
+        names = check.array(check.get(data, "action_names"), "action_names", self.n_actions,
+                            "n_actions is {}".format(self.n_actions))
+        self._action_names = [check.string(n, "action_names[{}]".format(i)) for i, n in enumerate(names)]
+        observation = check.array(check.get(data, "observation"), "observation")
+        self._observation_names = [check.string(n, "observation[{}]".format(i)) for i, n in enumerate(observation)]
+        self.obs_dim = len(self._observation_names)
+
+        features = check.get(data, "features")
+        if not isinstance(features, dict):
+            raise check.fail("features", "must be an object (got {})".format(_describe(features)))
+        kind = check.get(features, "kind", "features.")
+        if kind not in FEATURE_KINDS:
+            raise check.fail("features.kind", "must be one of {} (got {})".format(", ".join(FEATURE_KINDS),
+                                                                                  _describe(kind)))
+        self.kind = kind
+        self.tabular = kind != "random_units"
+        values_key, other_key = ("q_table", "weights") if self.tabular else ("weights", "q_table")
+        if other_key in data:
+            raise check.fail(other_key, "a {} policy has {}, not {}".format(kind, values_key, other_key))
+
+        if kind == "bins":
+            self._init_bins(check, features)
+        elif kind == "discrete":
+            if self.obs_dim != 1:
+                raise check.fail("observation", "a discrete policy observes one state index, so it needs one name "
+                                                "(got {})".format(self.obs_dim))
+            self.n_states = check.integer(check.get(features, "n_states", "features."), "features.n_states", 1)
+        else:
+            self._init_units(check, features)
+
+        if self.tabular:
+            self._q_table = check.matrix(check.get(data, "q_table"), "q_table", self.n_states,
+                                         "the features give {} states{}".format(self.n_states, self._grid_text()),
+                                         self.n_actions, "n_actions is {}".format(self.n_actions))
+        else:
+            self._weights = check.matrix(check.get(data, "weights"), "weights", self.n_actions,
+                                         "n_actions is {}".format(self.n_actions),
+                                         self.n_features, "features.W has {} units".format(self.n_features))
+
+    def _init_bins(self, check: _Checker, features: dict) -> None:
+        bins = check.array(check.get(features, "bins", "features."), "features.bins")
+        self._bins = [check.integer(n, "features.bins[{}]".format(j), 1) for j, n in enumerate(bins)]
+        what = "features.bins has {}".format(len(self._bins))
+        self._low = check.numbers(check.get(features, "low", "features."), "features.low", len(self._bins), what)
+        self._high = check.numbers(check.get(features, "high", "features."), "features.high", len(self._bins), what)
+        for j, (low, high) in enumerate(zip(self._low, self._high)):
+            if not low < high:
+                raise check.fail("features.high[{}]".format(j),
+                                 "must be greater than features.low[{}] (got low={!r}, high={!r})".format(j, low, high))
+        if self.obs_dim != len(self._bins):
+            raise check.fail("observation", "names {} dimensions but features.bins has {}".format(
+                self.obs_dim, len(self._bins)))
+        n_states = 1
+        for n in self._bins:
+            n_states *= n
+        self.n_states = n_states
+
+    def _init_units(self, check: _Checker, features: dict) -> None:
+        activation = check.get(features, "activation", "features.")
+        if activation not in ACTIVATIONS:
+            raise check.fail("features.activation", "must be one of {} (got {})".format(", ".join(ACTIVATIONS),
+                                                                                        _describe(activation)))
+        self.activation = activation
+        self._activate = _ACTIVATION_FUNCTIONS[activation]
+        W = check.get(features, "W", "features.")
+        check.array(W, "features.W")
+        self._W = check.matrix(W, "features.W", len(W), "", self.obs_dim,
+                               "observation names {} dimensions".format(self.obs_dim))
+        self.n_features = len(self._W)
+        self._b = check.numbers(check.get(features, "b", "features."), "features.b", self.n_features,
+                                "features.W has {} units".format(self.n_features))
+
+    def _grid_text(self) -> str:
+        if self.kind != "bins":
+            return ""
+        return " ({} bins)".format(" x ".join(str(n) for n in self._bins))
+
+    # ------------------------------------------------------------------ reading
+
+    @classmethod
+    def load(cls, path) -> "Policy":
+        """Read a policy file written by ``tdlab export``; :class:`PolicyError` if it is bad."""
+        source = str(path)
+        try:
+            with open(path, encoding="utf-8") as handle:
+                text = handle.read()
+        except OSError as exc:
+            raise PolicyError("{}: cannot read the policy file ({})".format(source, exc.strerror or exc)) from exc
+        except UnicodeDecodeError as exc:
+            raise PolicyError("{}: not a text file ({})".format(source, exc.reason)) from exc
+        try:
+            data = json.loads(text)
+        except ValueError as exc:  # json.JSONDecodeError, or an over-long integer
+            raise PolicyError("{}: not valid JSON ({})".format(source, exc)) from exc
+        return cls(data, source)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "policy") -> "Policy":
+        """A policy from an already parsed mapping (what ``json.load`` of a policy file gives)."""
+        return cls(data, source)
+
+    # ------------------------------------------------------------------ names
+
+    @property
+    def action_names(self) -> list:
+        """One name per action, in index order (``act`` returns an index into this list)."""
+        return list(self._action_names)
+
+    @property
+    def bins(self) -> list:
+        """Bins per observation dimension (``bins`` policies; an empty list otherwise)."""
+        return list(self._bins) if self.kind == "bins" else []
+
+    @property
+    def observation_names(self) -> list:
+        """One name per observation dimension, in order."""
+        return list(self._observation_names)
+
+    # ------------------------------------------------------------------ acting
+
+    def _values(self, observation) -> list:
+        """Check ``observation`` and convert it to a list of finite floats."""
+        try:
+            n = len(observation)
+        except TypeError:
+            raise ObservationError("observation: expected a sequence of {} numbers ({}), got {}".format(
+                self.obs_dim, ", ".join(self._observation_names), _describe(observation))) from None
+        if isinstance(observation, (str, bytes)) or n != self.obs_dim:
+            raise ObservationError("observation: expected {} values ({}), got {}".format(
+                self.obs_dim, ", ".join(self._observation_names),
+                _describe(observation) if isinstance(observation, (str, bytes)) else n))
+        values = []
+        for j, value in enumerate(observation):
+            name = self._observation_names[j]
+            if isinstance(value, (str, bytes, bool)) or value is None:
+                raise ObservationError("observation[{}] ({}): not a number (got {})".format(j, name, _describe(value)))
+            try:
+                x = float(value)
+            except (TypeError, ValueError, OverflowError):
+                raise ObservationError("observation[{}] ({}): not a number (got {})".format(
+                    j, name, _describe(value))) from None
+            if not math.isfinite(x):
+                raise ObservationError("observation[{}] ({}): must be finite (got {})".format(j, name, x))
+            values.append(x)
+        return values
+
+    def state_index(self, observation) -> int:
+        """The row of the Q-table for ``observation`` (tabular policies only)."""
+        if not self.tabular:
+            raise TypeError("state_index: a linear ({}) policy has no table".format(self.kind))
+        if self.kind == "discrete":
+            return self._discrete_state(observation)
+        obs = self._values(observation)
+        bins, low, high = self._bins, self._low, self._high
+        index = 0
+        for j in range(len(bins)):
+            # Exactly tdlab.features.bins.bin_index: the same operations in the same order.
+            n = bins[j]
+            k = 0
+            if obs[j] > low[j]:
+                scaled = (obs[j] - low[j]) * n / (high[j] - low[j])
+                k = n - 1 if scaled >= n else int(scaled)
+            index = index * n + k
+        return index
+
+    def _discrete_state(self, observation) -> int:
+        value = observation
+        if not isinstance(value, (str, bytes)):
+            try:
+                if len(value) == 1:
+                    value = value[0]
+            except TypeError:
+                pass
+        try:
+            if isinstance(value, bool):
+                raise TypeError
+            state = operator.index(value)
+        except TypeError:
+            raise ObservationError("observation: expected a state index (an integer 0 ... {}), got {}".format(
+                self.n_states - 1, _describe(observation))) from None
+        if not 0 <= state < self.n_states:
+            raise ObservationError("observation: state {} is out of range (0 ... {})".format(state, self.n_states - 1))
+        return state
+
+    def features(self, observation) -> list:
+        """The dense features ``x(s)`` of ``observation`` (linear policies only)."""
+        if self.tabular:
+            raise TypeError("features: a tabular ({}) policy has no dense features".format(self.kind))
+        obs = self._values(observation)
+        activate = self._activate
+        x = []
+        for W_i, b_i in zip(self._W, self._b):
+            z = b_i  # b first, then the dimensions in index order, as tdlab sums them
+            for j in range(len(obs)):
+                z += W_i[j] * obs[j]
+            x.append(activate(z) if math.isfinite(z) else math.nan)
+        for i, value in enumerate(x):
+            if not math.isfinite(value):
+                raise ObservationError("observation: too large for the features (unit {} overflows; got {})".format(
+                    i, obs))
+        return x
+
+    def q_values(self, observation) -> list:
+        """``q(s, a)`` for every action ``a`` at ``observation``, a new list of floats."""
+        if self.tabular:
+            return list(self._q_table[self.state_index(observation)])
+        x = self.features(observation)
+        return [math.fsum(map(operator.mul, w_a, x)) for w_a in self._weights]
+
+    def act(self, observation) -> int:
+        """Index of the greedy action at ``observation`` (the lowest index among equal values)."""
+        q = self.q_values(observation)
+        best, best_value = 0, q[0]
+        for a in range(1, len(q)):
+            if q[a] > best_value:
+                best, best_value = a, q[a]
+        return best
+
+    def __repr__(self) -> str:
+        size = ("{} states".format(self.n_states) if self.tabular
+                else "{} {} units".format(self.n_features, self.activation))
+        return "<Policy {} agent {} of {!r} on {}: {}, {} actions>".format(
+            self.kind, self.agent, self.study, self.env_id, size, self.n_actions)
+
+
+def main(argv=None) -> int:
+    """``python runtime.py POLICY.json V1 V2 ...``: print the greedy action's index and name."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    if not args or args[0] in ("-h", "--help"):
+        print("usage: python runtime.py POLICY.json V1 V2 ...  (prints the greedy action's index and name)")
+        return 0 if args else 2
+    try:
+        policy = Policy.load(args[0])
+        if policy.kind == "discrete":
+            try:
+                observation = [int(v) for v in args[1:]]
+            except ValueError:
+                raise ObservationError("observation: expected a state index, got {}".format(" ".join(args[1:])))
+        else:
+            try:
+                observation = [float(v) for v in args[1:]]
+            except ValueError:
+                raise ObservationError("observation: expected numbers, got {}".format(" ".join(args[1:])))
+        action = policy.act(observation)
+    except (PolicyError, ObservationError) as exc:
+        print("error: {}".format(exc), file=sys.stderr)
+        return 2
+    print("{}\t{}".format(action, policy.action_names[action]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
