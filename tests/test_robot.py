@@ -187,3 +187,29 @@ def test_robot_run_reports_success_metrics():
     assert row["train_success_rate"] == pytest.approx(train.groupby("agent")["success"].mean().mean())
     # A success ends with +10, a collision with −10.
     assert ((train["return"] > 0) <= train["success"]).all()
+
+
+def test_the_exported_robot_policy_chooses_what_the_trained_agent_chooses(tmp_path):
+    from tdlab.agent import load_agent
+    from tdlab.export import export_policy
+    from tdlab.runtime import Policy
+
+    run = tmp_path / "run"
+    tdlab.run("robot-collision-avoidance", seeds=1, episodes=200, test_episodes=0).save(run, plots=False)
+    export_policy(run, 0, tmp_path / "policy.json")
+    policy = Policy.load(tmp_path / "policy.json")
+    agent = load_agent(run, 0)
+    assert policy.action_names == ["forward", "left", "right"]
+    rng = np.random.default_rng(1)
+    observations = np.column_stack([rng.choice([0, 4, 96, 100, 104, 196, 200, 204, 296, 300], size=(3000, 3)),
+                                    rng.uniform(0, 1000, 3000), rng.uniform(-180, 180, 3000)]).astype(np.float32)
+    for obs in observations:
+        assert policy.act([float(v) for v in obs]) == agent.act(obs)
+    # And along the trained agent's own greedy path through the arena.
+    env = agent.make_env()
+    obs, _ = env.reset()
+    for _ in range(200):
+        assert policy.act([float(v) for v in obs]) == agent.act(obs)
+        obs, _, terminated, truncated, _ = env.step(agent.act(obs))
+        if terminated or truncated:
+            break
