@@ -213,3 +213,20 @@ def test_the_exported_robot_policy_chooses_what_the_trained_agent_chooses(tmp_pa
         obs, _, terminated, truncated, _ = env.step(agent.act(obs))
         if terminated or truncated:
             break
+
+
+@pytest.mark.parametrize("assignment, named", [
+    ("env.map=/no/such/map.yaml", "no map file found"),
+    ("env.rays=[0, .inf]", "env.rays.1"),
+    ("env.ray_range=.nan", "env.ray_range"),
+])
+def test_bad_robot_settings_exit_2_and_write_nothing(tmp_path, assignment, named):
+    from typer.testing import CliRunner
+
+    from tdlab.cli import app
+
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["run", "robot-collision-avoidance", "--out", str(out), "--set", assignment])
+    assert result.exit_code == 2, result.output
+    assert named in result.output and "Traceback" not in result.output
+    assert not out.exists()

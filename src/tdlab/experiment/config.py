@@ -235,7 +235,11 @@ class Study(Strict):
 
             env = env if isinstance(env, dict) else {}
             rays = env.get("rays", THESIS_RAYS)
-            grid = thesis_grid(len(rays) if isinstance(rays, (list, tuple)) else 0, env.get("ray_range", 300.0))
+            ray_range = env.get("ray_range", 300.0)
+            if isinstance(ray_range, bool) or not isinstance(ray_range, (int, float)) or not (
+                    math.isfinite(ray_range) and ray_range > 0):
+                raise ValueError(f"env.ray_range: needs a finite number > 0 (got {ray_range!r})")
+            grid = thesis_grid(len(rays) if isinstance(rays, (list, tuple)) else 0, ray_range)
             data = {**data, "features": {**grid, **features}}
         return data
 
