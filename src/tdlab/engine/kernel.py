@@ -92,13 +92,15 @@ def run_agent(
     x_next = np.zeros(n_dense)
     q = np.zeros(n_actions)
     q_next = np.zeros(n_actions)
-    stats = np.zeros(stats_out.shape[1])
+    n_stats = stats_out.shape[1]
+    stats = np.zeros(n_stats)
     for e in range(ep_start, min(ep_stop, n_train + n_test)):
         training = e < n_train
         epsilon = epsilon_at(eps_kind, eps_params, e) if training else 0.0
         alpha = epsilon_at(alpha_kind, alpha_params, e)  # α follows its schedule too
         env_reset(env_kind, env_params, state, obs, rng)
-        env_stats_reset(env_kind, state, stats)
+        if n_stats > 0:
+            env_stats_reset(env_kind, state, stats)
         s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
         _values(learner_kind, w, x, s, q)
         a = epsilon_greedy(q, epsilon, rng)
@@ -106,7 +108,8 @@ def run_agent(
         t = 0
         while True:
             reward, terminated = env_step(env_kind, env_params, state, a, obs)
-            env_stats_update(env_kind, env_params, state, terminated, stats)
+            if n_stats > 0:  # CartPole records none: skip the call on its hot path
+                env_stats_update(env_kind, env_params, state, terminated, stats)
             t += 1
             G += reward
             truncated = (not terminated) and t >= max_steps
