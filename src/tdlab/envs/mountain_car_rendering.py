@@ -41,6 +41,7 @@ from pygame import gfxdraw  # noqa: E402
 
 from tdlab.envs import mountain_car as mc  # noqa: E402
 from tdlab.envs import terrain  # noqa: E402
+from tdlab.envs.pygame_window import RENDER_MODES, SurfaceRenderer  # noqa: E402,F401
 
 WIDTH, HEIGHT = 600, 400
 CAR_WIDTH, CAR_HEIGHT = 40, 20
@@ -49,24 +50,21 @@ FLAG_HEIGHT = 50        # pole height in pixels (Gymnasium's value)
 BOTTOM_MARGIN = 10      # pixels below height 0, so a terrain at height 0 is not lost on the edge
 TOP_MARGIN = 60         # pixels kept above the highest point: room for the flag (50) or the car (30)
 WHITE, BLACK, GREY, YELLOW = (255, 255, 255), (0, 0, 0), (128, 128, 128), (204, 204, 0)
-RENDER_MODES = ("human", "rgb_array")
 
 
-class MountainCarRenderer:
+class MountainCarRenderer(SurfaceRenderer):
     """Draws the car on the terrain of a mountain-car parameter vector (see :func:`mountain_car.make_params`).
 
     ``draw(state)`` returns the frame (``rgb_array``) or shows it (``human``,
     returns ``None``); ``close()`` releases the window.
     """
 
+    caption = "tdlab — mountain car"
+
     def __init__(self, params, render_mode: str = "rgb_array", fps: float = 30, width: int = WIDTH,
                  height: int = HEIGHT):
-        if render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be one of {list(RENDER_MODES)} (got {render_mode!r})")
+        super().__init__(width, height, render_mode, fps)
         self.params = np.asarray(params, dtype=np.float64).copy()
-        self.render_mode = render_mode
-        self.fps = fps
-        self.width, self.height = int(width), int(height)
         self.block = np.ascontiguousarray(self.params[mc.P_TERRAIN:])
         self.min_position = float(self.params[mc.P_MIN_POSITION])
         self.max_position = float(self.params[mc.P_MAX_POSITION])
@@ -81,13 +79,8 @@ class MountainCarRenderer:
         # Pixel coordinates with y up; the finished surface is flipped, as in Gymnasium.
         self._terrain_points = [(self._px(x), self._py(h)) for x, h in zip(xs, hs)]
 
-        self.screen = None
-        self.clock = None
         if render_mode == "human":
-            pygame.display.init()
-            self.screen = pygame.display.set_mode((self.width, self.height))
-            pygame.display.set_caption("tdlab — mountain car")
-            self.clock = pygame.time.Clock()
+            self.open_window()
 
     # world → pixels (y up)
     def _h(self, x: float) -> float:
@@ -135,25 +128,3 @@ class MountainCarRenderer:
         gfxdraw.aapolygon(surf, pennant, YELLOW)
         gfxdraw.filled_polygon(surf, pennant, YELLOW)
         return pygame.transform.flip(surf, False, True)
-
-    def draw(self, state):
-        """Draw ``state`` (``[position, velocity]``): an ``(H, W, 3)`` uint8 array, or ``None`` in human mode."""
-        surf = self.frame_surface(state)
-        if self.render_mode == "rgb_array":
-            return np.ascontiguousarray(np.transpose(pygame.surfarray.array3d(surf), (1, 0, 2)), dtype=np.uint8)
-        if self.screen is None:  # closed: reopen, as Gymnasium's envs do after close()
-            pygame.display.init()
-            self.screen = pygame.display.set_mode((self.width, self.height))
-            self.clock = pygame.time.Clock()
-        self.screen.blit(surf, (0, 0))
-        pygame.event.pump()
-        self.clock.tick(self.fps)
-        pygame.display.flip()
-        return None
-
-    def close(self) -> None:
-        """Close the window (human mode); nothing to release in rgb_array mode."""
-        if self.screen is not None:
-            pygame.display.quit()
-            self.screen = None
-            self.clock = None

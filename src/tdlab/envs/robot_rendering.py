@@ -51,6 +51,7 @@ from pygame import gfxdraw  # noqa: E402
 
 from tdlab.envs import robot  # noqa: E402
 from tdlab.envs.arena import Arena  # noqa: E402
+from tdlab.envs.pygame_window import RENDER_MODES, SurfaceRenderer  # noqa: E402,F401
 
 BACKGROUND = (245, 245, 240)
 WALL = (45, 45, 55)
@@ -65,7 +66,6 @@ RAY_WIDTH = 2
 RAY_DOT_RADIUS = 4
 TARGET_POINT_RADIUS = 4
 DEPTH = 32                           # every surface is 32-bit, so colours are exact in both modes
-RENDER_MODES = ("human", "rgb_array")
 
 
 def _blend(rgba, below) -> tuple[int, int, int]:
@@ -103,7 +103,7 @@ def _rect(x: float, y: float, w: float, h: float) -> pygame.Rect:
     return pygame.Rect(left, top, width, height)
 
 
-class RobotRenderer:
+class RobotRenderer(SurfaceRenderer):
     """Draws the car, its sensor rays and the arena of a collision-avoidance map (see :mod:`tdlab.envs.robot`).
 
     ``arena`` is the env's :class:`~tdlab.envs.arena.Arena` and ``params`` its
@@ -112,29 +112,19 @@ class RobotRenderer:
     returns ``None``); ``close()`` releases the window.
     """
 
+    caption = "tdlab — collision avoidance"
+
     def __init__(self, arena: Arena, params, render_mode: str = "rgb_array", fps: float = 30):
-        if render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be one of {list(RENDER_MODES)} (got {render_mode!r})")
+        super().__init__(math.ceil(arena.width), math.ceil(arena.height), render_mode, fps)
         self.arena = arena
         self.params = np.asarray(params, dtype=np.float64).copy()
-        self.render_mode = render_mode
-        self.fps = fps
-        self.width, self.height = math.ceil(arena.width), math.ceil(arena.height)
         n_rays = int(self.params[robot.P_N_RAYS])
         self.rays = [float(a) for a in self.params[robot.P_RAYS:robot.P_RAYS + n_rays]]
         self.target_colour = TARGET
         self._static = self._static_layer()
 
-        self.screen = None
-        self.clock = None
         if render_mode == "human":
-            self._open_window()
-
-    def _open_window(self) -> None:
-        pygame.display.init()
-        self.screen = pygame.display.set_mode((self.width, self.height))
-        pygame.display.set_caption("tdlab — collision avoidance")
-        self.clock = pygame.time.Clock()
+            self.open_window()
 
     def _static_layer(self) -> pygame.Surface:
         """Background, walls, target zone and target point: everything that never moves."""
@@ -198,23 +188,3 @@ class RobotRenderer:
         gfxdraw.filled_polygon(surf, arrow, CAR_FRONT)
         gfxdraw.aapolygon(surf, arrow, CAR_FRONT)
         return surf
-
-    def draw(self, state):
-        """Draw ``state`` (``[x, y, heading_deg]``): an ``(H, W, 3)`` uint8 array, or ``None`` in human mode."""
-        surf = self.frame_surface(state)
-        if self.render_mode == "rgb_array":
-            return np.ascontiguousarray(np.transpose(pygame.surfarray.array3d(surf), (1, 0, 2)), dtype=np.uint8)
-        if self.screen is None:  # closed: reopen, as Gymnasium's envs do after close()
-            self._open_window()
-        self.screen.blit(surf, (0, 0))
-        pygame.event.pump()
-        self.clock.tick(self.fps)
-        pygame.display.flip()
-        return None
-
-    def close(self) -> None:
-        """Close the window (human mode); nothing to release in rgb_array mode."""
-        if self.screen is not None:
-            pygame.display.quit()
-            self.screen = None
-            self.clock = None
