@@ -79,26 +79,30 @@ def tabular_update(w, action, state_index, alpha, delta):
 
 @njit(cache=True)
 def greedy(q, rng):
-    """An action of largest ``q``; ties are broken uniformly at random."""
+    """An action of largest ``q``; ties are broken uniformly at random.
+
+    One pass with selects instead of branches (the comparison of action values
+    is unpredictable, and a mispredicted branch costs more than the rest of the
+    choice); the random tie-break runs only when there is a tie.
+    """
     best = q[0]
+    best_a = 0
     n_best = 1
     for a in range(1, q.shape[0]):
-        if q[a] > best:
-            best = q[a]
-            n_best = 1
-        elif q[a] == best:
-            n_best += 1
+        v = q[a]
+        better = v > best
+        n_best = 1 if better else (n_best + 1 if v == best else n_best)
+        best_a = a if better else best_a
+        best = v if better else best
     if n_best == 1:
-        for a in range(q.shape[0]):
-            if q[a] == best:
-                return a
+        return best_a
     pick = integer(rng, n_best)
     for a in range(q.shape[0]):
         if q[a] == best:
             if pick == 0:
                 return a
             pick -= 1
-    return 0
+    return best_a
 
 
 @njit(cache=True)
@@ -114,4 +118,8 @@ def bootstrap_value(rule, q_next, next_action):
     """v' of the rule: ``max q(S', ·)`` (Q-learning) or ``q(S', A')`` (SARSA)."""
     if rule == SARSA:
         return q_next[next_action]
-    return np.max(q_next)
+    best = q_next[0]
+    for a in range(1, q_next.shape[0]):  # a plain max with selects; NaN propagates (divergence shows)
+        v = q_next[a]
+        best = v if (v > best or v != v) else best
+    return best
