@@ -120,7 +120,7 @@ def run_agent(
                 if rule == SARSA and not terminated:
                     a_next = epsilon_greedy(q_next, epsilon, rng)
                 delta = td_error(reward, gamma, q[a], bootstrap_value(rule, q_next, a_next), terminated)
-                if not np.isfinite(delta):
+                if not abs(delta) < np.inf:  # NaN or ±inf: the weights diverged
                     return e
                 if learner_kind == TABULAR:
                     tabular_update(w, a, s, alpha, delta)
