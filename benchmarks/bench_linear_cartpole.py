@@ -255,10 +255,12 @@ def run_plain(seconds: float | None, episodes: int | None, agent_episodes: int) 
                 mean_episode_length=steps / n_episodes, cpu=meter.summary())
 
 
-# ---------------------------------------------------------------------- main
-def main(argv=None) -> dict:
-    args = parse_args(argv)
-    if not args.use_cache and "NUMBA_CACHE_DIR" not in os.environ:
+def start_session(use_cache: bool, threads_wanted: int | None) -> tuple:
+    """Shared start of every benchmark: a fresh numba cache (unless ``use_cache``), then import tdlab.
+
+    Returns ``(started, load_before, t_import, fingerprint, cache_dir, threads)``.
+    """
+    if not use_cache and "NUMBA_CACHE_DIR" not in os.environ:
         import atexit
         import shutil
 
@@ -269,16 +271,22 @@ def main(argv=None) -> dict:
     load_before = os.getloadavg()
     t_import = time.perf_counter()
     import numba
-    import numpy as np
 
     import tdlab.engine  # noqa: F401  (imports, no compilation yet: functions compile lazily)
     t_import = time.perf_counter() - t_import
     fingerprint = source_fingerprint()  # the code just imported (numba compiles it lazily, from memory)
     cache_dir = numba.config.CACHE_DIR or "(numba default: __pycache__ beside the sources)"
+    if threads_wanted is not None:
+        numba.set_num_threads(threads_wanted)
+    return started, load_before, t_import, fingerprint, cache_dir, numba.get_num_threads()
 
-    if args.threads is not None:
-        numba.set_num_threads(args.threads)
-    threads = numba.get_num_threads()
+
+# ---------------------------------------------------------------------- main
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    started, load_before, t_import, fingerprint, cache_dir, threads = start_session(args.use_cache, args.threads)
+    import numba
+    import numpy as np
 
     # 1a. warm-up: one agent, a couple of episodes; pays for compiling every kernel.
     warm = run_engine(study_dict(args.warmup_episodes, 1, args.activations[:1], args.alphas[:1]))

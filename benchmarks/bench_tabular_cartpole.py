@@ -49,7 +49,7 @@ import warnings
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_linear_cartpole import (  # noqa: E402  (Study 1's helpers; that file is not modified)
+from bench_linear_cartpole import (  # noqa: E402  (Study 1's helpers)
     CpuMeter,
     compiled_signatures,
     core_count,
@@ -58,6 +58,7 @@ from bench_linear_cartpole import (  # noqa: E402  (Study 1's helpers; that file
     peak_rss_mib,
     run_engine,
     source_fingerprint,
+    start_session,
 )
 
 # Study 2 workload constants (shared by the engine study and the plain loop).
@@ -282,28 +283,10 @@ def main(argv=None) -> dict | None:
     if args.memory_child is not None:
         memory_child(json.loads(args.memory_child))
         return None
-    if not args.use_cache and "NUMBA_CACHE_DIR" not in os.environ:
-        import atexit
-        import shutil
-
-        os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="tdlab-bench-numba-")
-        atexit.register(shutil.rmtree, os.environ["NUMBA_CACHE_DIR"], ignore_errors=True)
-
-    started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
-    load_before = os.getloadavg()
-    t_import = time.perf_counter()
+    started, load_before, t_import, fingerprint, cache_dir, threads = start_session(args.use_cache, args.threads)
     import gymnasium
     import numba
     import numpy as np
-
-    import tdlab.engine  # noqa: F401  (imports, no compilation yet: functions compile lazily)
-    t_import = time.perf_counter() - t_import
-    fingerprint = source_fingerprint()  # the code just imported (numba compiles it lazily, from memory)
-    cache_dir = numba.config.CACHE_DIR or "(numba default: __pycache__ beside the sources)"
-
-    if args.threads is not None:
-        numba.set_num_threads(args.threads)
-    threads = numba.get_num_threads()
 
     # 1a. warm-up: one seed per case, a couple of episodes; pays for compiling every kernel.
     warm = run_engine(study_dict(args.warmup_episodes, 1))
