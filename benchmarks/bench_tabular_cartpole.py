@@ -35,7 +35,6 @@ memory child shares that folder, so it loads the kernels the warm-up compiled.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import math
 import os

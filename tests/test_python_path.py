@@ -1,6 +1,5 @@
 """Any Gymnasium environment runs on the python path with the same learners."""
 
-import numpy as np
 import pytest
 
 import tdlab

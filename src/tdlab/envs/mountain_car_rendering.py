@@ -41,7 +41,7 @@ from pygame import gfxdraw  # noqa: E402
 
 from tdlab.envs import mountain_car as mc  # noqa: E402
 from tdlab.envs import terrain  # noqa: E402
-from tdlab.envs.pygame_window import RENDER_MODES, SurfaceRenderer  # noqa: E402,F401
+from tdlab.envs.pygame_window import SurfaceRenderer  # noqa: E402
 
 WIDTH, HEIGHT = 600, 400
 CAR_WIDTH, CAR_HEIGHT = 40, 20

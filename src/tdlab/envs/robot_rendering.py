@@ -51,7 +51,7 @@ from pygame import gfxdraw  # noqa: E402
 
 from tdlab.envs import robot  # noqa: E402
 from tdlab.envs.arena import Arena  # noqa: E402
-from tdlab.envs.pygame_window import RENDER_MODES, SurfaceRenderer  # noqa: E402,F401
+from tdlab.envs.pygame_window import SurfaceRenderer  # noqa: E402
 
 BACKGROUND = (245, 245, 240)
 WALL = (45, 45, 55)

@@ -16,7 +16,6 @@ so both engines apply the same arithmetic.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from tdlab.engine.random import integer, uniform
