@@ -46,6 +46,7 @@ from numba import njit
 
 from tdlab.engine.random import uniform
 from tdlab.envs import terrain as terrains
+from tdlab.envs.rendered_env import RenderedEnv
 
 FORCE = 0.001
 GRAVITY = 0.0025
@@ -174,7 +175,7 @@ def stats_update(state, terminated, stats):
         stats[1] = state[0]
 
 
-class MountainCarHillsEnv(gym.Env):
+class MountainCarHillsEnv(RenderedEnv, gym.Env):
     """``tdlab/MountainCarHills-v0``: the mountain car on a terrain given as data.
 
     Keyword arguments: ``terrain`` (``'mountaincar'``, a named hill set such as
@@ -196,7 +197,6 @@ class MountainCarHillsEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} (got {render_mode!r})")
         self.render_mode = render_mode
         self.state = np.zeros(STATE_DIM)
-        self._renderer = None
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -212,17 +212,7 @@ class MountainCarHillsEnv(gym.Env):
             self.render()
         return self.state.astype(np.float32), float(reward), bool(terminated), False, {}
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
+    def make_renderer(self):
         from tdlab.envs.mountain_car_rendering import MountainCarRenderer
 
-        if self._renderer is None:
-            self._renderer = MountainCarRenderer(self.params, self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self.state)
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        return MountainCarRenderer(self.params, self.render_mode, self.metadata["render_fps"])

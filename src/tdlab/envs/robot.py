@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from tdlab.envs.arena import Arena, load_arena
+from tdlab.envs.rendered_env import RenderedEnv
 
 STATE_DIM = 3  # x, y, heading (degrees)
 N_ACTIONS = 3
@@ -222,7 +223,7 @@ def stats_update(params, state, terminated, stats):
         stats[0] = 1.0
 
 
-class CollisionAvoidanceEnv(gym.Env):
+class CollisionAvoidanceEnv(RenderedEnv, gym.Env):
     """``tdlab/CollisionAvoidance-v0``: the thesis robot on a map file.
 
     Keyword arguments: ``map`` (a path to a YAML/JSON map; default the thesis
@@ -247,7 +248,6 @@ class CollisionAvoidanceEnv(gym.Env):
         self.render_mode = render_mode
         self.state = np.zeros(STATE_DIM)
         self._obs = np.zeros(n + 2)
-        self._renderer = None
 
     def _observation(self):
         observe(self.params, self.state, self._obs)
@@ -268,17 +268,7 @@ class CollisionAvoidanceEnv(gym.Env):
         return self._observation(), float(reward), bool(terminated), False, {"success": bool(
             terminated and arrived(self.params, self.state))}
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
+    def make_renderer(self):
         from tdlab.envs.robot_rendering import RobotRenderer
 
-        if self._renderer is None:
-            self._renderer = RobotRenderer(self.map, self.params, self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self.state)
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        return RobotRenderer(self.map, self.params, self.render_mode, self.metadata["render_fps"])
