@@ -378,15 +378,7 @@ def report(r: dict) -> None:
     print(f"  load average       {' '.join(f'{v:.2f}' for v in r['loadavg_at_start'])} (1/5/15 min, at start)")
     print(f"  import tdlab       {r['import_s']:.2f} s")
     print(f"  warm-up (compile)  {r['warmup_s']:.2f} s  (excluded from the throughput)")
-    print(f"engine (compiled): {e['agents']} agents x {e['episodes']} episodes, all compiled: {e['all_compiled']}")
-    print(f"  agent-steps        {e['steps']:,}  (mean episode length {e['mean_episode_length']:.1f})")
-    print(f"  setup (agents)     {e['setup_s']:.3f} s")
-    print(f"  simulate           {e['simulate_s']:.3f} s")
-    if len(e["repeats"]) > 1:
-        print(f"  repeats            {', '.join(f'{v:,.0f}' for v in e['repeats'])} agent-steps/s "
-              f"(median {e['median_steps_per_s']:,.0f}; fastest reported below)")
-    print(f"  throughput         {e['steps_per_s']:,.0f} agent-steps/s"
-          f"  (target >= {r['target_steps_per_s']:,}: {'met' if r['meets_steps_target'] else 'NOT met'})")
+    report_engine(r)
     print(f"  CPU use            {cpu_line(e['cpu'])}; {e['steps_per_cpu_s']:,.0f} agent-steps per CPU-second")
     if e["recompiled_after_warmup"]:
         print("  NOTE: the kernel compiled a new signature after the warm-up; the throughput includes compiling")
@@ -414,6 +406,20 @@ def report(r: dict) -> None:
     if worst[0] > 0.2:
         print(f"WARNING: other processes used {worst[0]:.2f} cores during the {worst[1]}; figures measured "
               "under contention are low - rerun on an idle machine")
+
+
+def report_engine(r: dict) -> None:
+    """The engine lines every benchmark report shares: workload, repeats, throughput against the target."""
+    e = r["engine"]
+    print(f"engine (compiled): {e['agents']} agents x {e['episodes']} episodes, all compiled: {e['all_compiled']}")
+    print(f"  agent-steps        {e['steps']:,}  (mean episode length {e['mean_episode_length']:.1f})")
+    print(f"  setup (agents)     {e['setup_s']:.3f} s")
+    print(f"  simulate           {e['simulate_s']:.3f} s")
+    if len(e["repeats"]) > 1:
+        print(f"  repeats            {', '.join(f'{v:,.0f}' for v in e['repeats'])} agent-steps/s "
+              f"(median {e['median_steps_per_s']:,.0f}; fastest reported below)")
+    print(f"  throughput         {e['steps_per_s']:,.0f} agent-steps/s"
+          f"  (target >= {r['target_steps_per_s']:,}: {'met' if r['meets_steps_target'] else 'NOT met'})")
 
 
 def cpu_line(c: dict) -> str:

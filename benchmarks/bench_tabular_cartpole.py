@@ -55,6 +55,7 @@ from bench_linear_cartpole import (  # noqa: E402  (Study 1's helpers)
     cpu_line,
     cpu_model,
     peak_rss_mib,
+    report_engine,
     run_engine,
     source_fingerprint,
     start_session,
@@ -397,15 +398,7 @@ def report(r: dict) -> None:
     print(f"  load average       {' '.join(f'{v:.2f}' for v in r['loadavg_at_start'])} (1/5/15 min, at start)")
     print(f"  import tdlab       {r['import_s']:.2f} s")
     print(f"  warm-up (compile)  {r['warmup_s']:.2f} s  (excluded from the throughput)")
-    print(f"engine (compiled): {e['agents']} agents x {e['episodes']} episodes, all compiled: {e['all_compiled']}")
-    print(f"  agent-steps        {e['steps']:,}  (mean episode length {e['mean_episode_length']:.1f})")
-    print(f"  setup (agents)     {e['setup_s']:.3f} s")
-    print(f"  simulate           {e['simulate_s']:.3f} s")
-    if len(e["repeats"]) > 1:
-        print(f"  repeats            {', '.join(f'{v:,.0f}' for v in e['repeats'])} agent-steps/s "
-              f"(median {e['median_steps_per_s']:,.0f}; fastest reported below)")
-    print(f"  throughput         {e['steps_per_s']:,.0f} agent-steps/s"
-          f"  (target >= {r['target_steps_per_s']:,}: {'met' if r['meets_steps_target'] else 'NOT met'})")
+    report_engine(r)
     print(f"  CPU use            {cpu_line(e['cpu'])}; {e['steps_per_cpu_s']:,.0f} agent-steps per CPU-second "
           f"({1e9 / e['steps_per_cpu_s']:.0f} ns CPU per step)")
     if e["recompiled_after_warmup"]:

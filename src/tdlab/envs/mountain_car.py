@@ -193,9 +193,7 @@ class MountainCarHillsEnv(RenderedEnv, gym.Env):
         high = np.array([self.params[P_MAX_POSITION], self.params[P_MAX_SPEED]], dtype=np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Discrete(N_ACTIONS)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} (got {render_mode!r})")
-        self.render_mode = render_mode
+        self.set_render_mode(render_mode)
         self.state = np.zeros(STATE_DIM)
 
     def reset(self, *, seed=None, options=None):

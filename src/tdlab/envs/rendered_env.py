@@ -15,6 +15,13 @@ class RenderedEnv:
 
     _renderer = None
 
+    def set_render_mode(self, render_mode: str | None) -> None:
+        """Accept one of ``metadata["render_modes"]`` (or None) and remember it."""
+        modes = self.metadata["render_modes"]
+        if render_mode is not None and render_mode not in modes:
+            raise ValueError(f"render_mode must be one of {modes} (got {render_mode!r})")
+        self.render_mode = render_mode
+
     def make_renderer(self):  # pragma: no cover - every environment defines it
         raise TypeError(f"{type(self).__name__} must define make_renderer()")
 
