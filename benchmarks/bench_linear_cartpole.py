@@ -397,10 +397,15 @@ def report(r: dict) -> None:
         print(f"ratio engine / plain {r['ratio']:.1f}x  (target >= {r['target_ratio']:.0f}x: "
               f"{'met' if r['meets_ratio_target'] else 'NOT met'})")
     print(f"peak RSS             {r['peak_rss_mib']:.0f} MiB")
+    report_warnings(r, [(f"only-{b['activation']} run", b["cpu"]) for b in r["breakdown"]])
+
+
+def report_warnings(r: dict, extra_blocks: list) -> None:
+    """The closing NOTE/WARNING lines: source changed during the run, other processes busy."""
+    e, p = r["engine"], r["plain"]
     if r["tdlab_source_changed_during_run"]:
         print("NOTE: tdlab's source files changed while this ran; the figures are for the version imported at start")
-    blocks = [("reported engine run", e["cpu"]), ("plain loop", p["cpu"] if p else None)]
-    blocks += [(f"only-{b['activation']} run", b["cpu"]) for b in r["breakdown"]]
+    blocks = [("reported engine run", e["cpu"]), ("plain loop", p["cpu"] if p else None)] + extra_blocks
     busy = [(c["other_cores"], name) for name, c in blocks if c and c["other_cores"] is not None]
     worst = max(busy, default=(0.0, ""))
     if worst[0] > 0.2:

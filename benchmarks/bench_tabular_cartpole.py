@@ -56,6 +56,7 @@ from bench_linear_cartpole import (  # noqa: E402  (Study 1's helpers)
     cpu_model,
     peak_rss_mib,
     report_engine,
+    report_warnings,
     run_engine,
     source_fingerprint,
     start_session,
@@ -436,15 +437,7 @@ def report(r: dict) -> None:
               f"{m['simulate_s']:.2f} s ({'cold cache: includes compiling' if m['cold_cache'] else 'includes loading the cached kernels'}), "
               f"child wall {m['wall_s']:.2f} s")
     print(f"peak RSS (main)      {r['peak_rss_mib']:.0f} MiB")
-    if r["tdlab_source_changed_during_run"]:
-        print("NOTE: tdlab's source files changed while this ran; the figures are for the version imported at start")
-    blocks = [("reported engine run", e["cpu"]), ("plain loop", p["cpu"] if p else None)]
-    blocks += [(f"only-{b['case']} run", b["cpu"]) for b in r["breakdown"]]
-    busy = [(c["other_cores"], name) for name, c in blocks if c and c["other_cores"] is not None]
-    worst = max(busy, default=(0.0, ""))
-    if worst[0] > 0.2:
-        print(f"WARNING: other processes used {worst[0]:.2f} cores during the {worst[1]}; figures measured "
-              "under contention are low - rerun on an idle machine")
+    report_warnings(r, [(f"only-{b['case']} run", b["cpu"]) for b in r["breakdown"]])
 
 
 if __name__ == "__main__":

@@ -38,13 +38,20 @@ def _panels(n: int):
     return fig, list(axes.flat)
 
 
-def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, window: int = DEFAULT_WINDOW,
-                          title: str = "") -> Path:
+def _per_configuration(episodes: pd.DataFrame, agents: pd.DataFrame):
+    """A figure with one panel per configuration, and ``(axes, [(ax, config row, its training episodes)])``."""
     train = episodes[episodes["phase"] == "train"]
     configs = agents.drop_duplicates("config")
     fig, axes = _panels(len(configs))
-    for ax, (_, config) in zip(axes, configs.iterrows()):
-        mine = train[train["config"] == config["config"]]
+    panels = [(ax, config, train[train["config"] == config["config"]])
+              for ax, (_, config) in zip(axes, configs.iterrows())]
+    return fig, axes, panels
+
+
+def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, window: int = DEFAULT_WINDOW,
+                          title: str = "") -> Path:
+    fig, axes, panels = _per_configuration(episodes, agents)
+    for ax, config, mine in panels:
         stats = window_stats(mine, window)
         x = stats.index.to_numpy()
         ax.fill_between(x, stats["min"], stats["max"], color="tab:blue", alpha=0.15, lw=0, label="min – max")
@@ -66,11 +73,8 @@ def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pa
 def plot_max_position(episodes: pd.DataFrame, agents: pd.DataFrame, goals: dict[int, float], path: Path,
                       title: str = "") -> Path:
     """``max_position`` per training episode with the goal line, one panel per configuration."""
-    train = episodes[episodes["phase"] == "train"]
-    configs = agents.drop_duplicates("config")
-    fig, axes = _panels(len(configs))
-    for ax, (_, config) in zip(axes, configs.iterrows()):
-        mine = train[train["config"] == config["config"]]
+    fig, _, panels = _per_configuration(episodes, agents)
+    for ax, config, mine in panels:
         table = mine.pivot(index="agent", columns="episode", values="max_position").dropna().to_numpy()
         if len(table):
             x, mean, low, high = curve(table)

@@ -47,6 +47,11 @@ def column_values(configurations: list[Configuration]) -> dict[str, dict[int, ob
     return columns
 
 
+def _key_columns(configurations: list[Configuration]) -> tuple[dict[str, dict[int, object]], bool]:
+    """The key columns' readable values, and whether the study has a ``case`` column."""
+    return column_values(configurations), any(c.case is not None for c in configurations)
+
+
 def _config_columns(configuration: Configuration, columns: dict[str, dict[int, object]], with_case: bool) -> dict:
     row = {"config": configuration.index, "label": configuration.label}
     if with_case:
@@ -57,8 +62,7 @@ def _config_columns(configuration: Configuration, columns: dict[str, dict[int, o
 
 
 def agents_table(agents: list[Agent], configurations: list[Configuration], log: EpisodeLog) -> pd.DataFrame:
-    columns = column_values(configurations)
-    with_case = any(c.case is not None for c in configurations)
+    columns, with_case = _key_columns(configurations)
     rows = []
     for agent in agents:
         d = int(log.diverged_at[agent.index])
@@ -71,8 +75,7 @@ def agents_table(agents: list[Agent], configurations: list[Configuration], log: 
 
 
 def episodes_table(agents: list[Agent], configurations: list[Configuration], log: EpisodeLog) -> pd.DataFrame:
-    columns = column_values(configurations)
-    with_case = any(c.case is not None for c in configurations)
+    columns, with_case = _key_columns(configurations)
     frames = []
     for agent in agents:
         n_train, n_test = agent.study.episodes, agent.study.test_episodes
