@@ -49,6 +49,7 @@ RESET_HIGH = 0.05  # start state ~ Uniform(−RESET_HIGH, RESET_HIGH)⁴
 STATE_DIM = 4
 OBS_DIM = 4
 N_ACTIONS = 2
+ACTION_NAMES = ("push left", "push right")
 
 #: Index of each entry of the parameter vector built by :func:`make_params`.
 P_SUTTON_BARTO_REWARD = 0

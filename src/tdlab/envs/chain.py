@@ -23,6 +23,7 @@ from numba import njit
 STATE_DIM = 1
 OBS_DIM = 1
 N_ACTIONS = 2
+ACTION_NAMES = ("left", "right")
 
 #: Per-episode statistics the kernel records: whether the goal was reached.
 STATS = ("success",)

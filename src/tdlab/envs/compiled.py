@@ -93,9 +93,6 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
     ),
 }
 
-#: Largest number of per-episode statistics of any kernel.
-MAX_STATS = max(len(env.stats) for env in COMPILED_ENVS.values())
-
 
 @njit(cache=True)
 def env_reset(kind, params, state, obs, rng):

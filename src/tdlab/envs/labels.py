@@ -1,6 +1,8 @@
-"""Names and units of observation dimensions, for axes of figures."""
+"""Names and units of observation dimensions and actions, for figures and exported policies."""
 
 from __future__ import annotations
+
+from tdlab.envs import cartpole, chain, mountain_car, robot
 
 OBSERVATION_LABELS: dict[str, list[str]] = {
     "CartPole": ["cart position x (m)", "cart velocity ẋ (m/s)", "pole angle θ (rad)", "pole angular velocity θ̇ (rad/s)"],
@@ -8,12 +10,13 @@ OBSERVATION_LABELS: dict[str, list[str]] = {
 }
 
 
+#: Each environment module names its own actions; this maps environment families to them.
 ACTION_NAMES: dict[str, list[str]] = {
-    "CartPole": ["push left", "push right"],
-    "MountainCar": ["left", "none", "right"],
-    "MountainCarHills": ["left", "none", "right"],
-    "Chain": ["left", "right"],
-    "CollisionAvoidance": ["forward", "left", "right"],
+    "CartPole": list(cartpole.ACTION_NAMES),
+    "MountainCar": list(mountain_car.ACTION_NAMES),
+    "MountainCarHills": list(mountain_car.ACTION_NAMES),
+    "Chain": list(chain.ACTION_NAMES),
+    "CollisionAvoidance": list(robot.ACTION_NAMES),
 }
 
 

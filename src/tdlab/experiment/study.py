@@ -41,11 +41,6 @@ def _preset_files() -> dict[str, Any]:
     return {p.name.rsplit(".", 1)[0]: p for p in folder.iterdir() if p.name.endswith(".yaml")}
 
 
-def preset_names() -> list[str]:
-    """The names of the bundled presets, sorted."""
-    return sorted(_preset_files())
-
-
 def preset_descriptions() -> dict[str, str]:
     """Preset name → its one-line description."""
     return {name: str(_parse_yaml(p.read_text(), name).get("description", "")) for name, p in sorted(_preset_files().items())}
