@@ -230,3 +230,20 @@ def test_bad_robot_settings_exit_2_and_write_nothing(tmp_path, assignment, named
     assert result.exit_code == 2, result.output
     assert named in result.output and "Traceback" not in result.output
     assert not out.exists()
+
+
+def test_pruned_rays_equal_plain_sampling():
+    """Skipping walls a ray cannot meet never changes a reading: compare with sampling every point."""
+    p = robot.make_params()
+
+    def sampled(x, y, angle):
+        theta = math.radians(angle)
+        dx, dy = -math.sin(theta), -math.cos(theta)
+        for k in range(1, 76):
+            if robot.blocked(p, x + 4.0 * k * dx, y + 4.0 * k * dy):
+                return 4.0 * k
+        return 300.0
+
+    rng = np.random.default_rng(5)
+    for x, y, angle in zip(rng.uniform(0, 800, 3000), rng.uniform(0, 600, 3000), rng.uniform(-180, 180, 3000)):
+        assert robot.ray_distance(p, x, y, angle) == sampled(x, y, angle)
