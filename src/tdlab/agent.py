@@ -51,8 +51,8 @@ class TrainedAgent:
         return q
 
     def act(self, observation) -> int:
-        """The greedy action (the lowest index among equal values, so it is reproducible)."""
-        return int(np.argmax(self.q_values(observation)))
+        """The greedy action: the lowest index among equal values, the rule of the test phase and the runtime."""
+        return int(td.greedy_first(self.q_values(observation)))
 
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """The agent's Gymnasium environment, with its step cap and keyword arguments."""

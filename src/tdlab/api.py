@@ -35,6 +35,7 @@ class Prepared:
     configurations: list[Configuration]
     agents: list[Agent]
     compiled: list[bool]
+    notices: list[str]  # what the overrides changed that the study file does not show (relabelled, merged)
 
     @property
     def total_episodes(self) -> int:
@@ -48,10 +49,11 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
     ``overrides`` replace top-level keys (``seeds=3``, ``episodes=100``, ``grid={...}``);
     ``set`` takes dotted keys (``{"learner.alpha": 0.01}``) like the CLI's ``--set``.
     """
-    raw = apply_overrides(read_study(study), {**overrides, **(set or {})})
-    validated, configurations = expand(raw)
+    notices: list[str] = []
+    raw = apply_overrides(read_study(study), {**overrides, **(set or {})}, notices)
+    validated, configurations = expand(raw, notices)
     agents, compiled = build_agents(configurations, engine)
-    return Prepared(raw, validated, configurations, agents, compiled)
+    return Prepared(raw, validated, configurations, agents, compiled, notices)
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None) -> Results:
@@ -83,6 +85,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "agent_steps": int(log.steps),
         "seconds": round(seconds, 3),
         "agent_steps_per_second": round(log.steps / seconds, 1) if seconds > 0 else None,
+        "notices": list(prepared.notices),
         "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }
     return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned,

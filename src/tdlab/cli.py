@@ -124,6 +124,8 @@ def run(
         return
 
     n_agents = len(prepared.agents)
+    for notice in prepared.notices:
+        console.print(f"[yellow]note:[/] {notice}", highlight=False)
     console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
                   f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)")
     started = time.perf_counter()

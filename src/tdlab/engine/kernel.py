@@ -29,6 +29,7 @@ from tdlab.features import bins, random_units
 from tdlab.learners.td import (
     SARSA,
     bootstrap_value,
+    choose,
     epsilon_greedy,
     linear_update,
     linear_value,
@@ -103,7 +104,7 @@ def run_agent(
             env_stats_reset(env_kind, state, stats)
         s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
         _values(learner_kind, w, x, s, q)
-        a = epsilon_greedy(q, epsilon, rng)
+        a = choose(q, epsilon, training, rng)
         G = 0.0
         t = 0
         while True:
@@ -134,7 +135,7 @@ def run_agent(
             q, q_next = q_next, q
             s = s_next
             if not (training and rule == SARSA):
-                a_next = epsilon_greedy(q, epsilon, rng)
+                a_next = choose(q, epsilon, training, rng)
             a = a_next
         ret[e] = G
         length[e] = t

@@ -113,7 +113,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                 env_stats_reset(compiled.kind, _state_of(env), stats)
             s = featurize(obs, x)
             _values(linear, w, x, s, q)
-            a = td.epsilon_greedy(q, epsilon, rng)
+            a = td.choose(q, epsilon, training, rng)
             G, t = 0.0, 0
             while True:
                 obs, reward, terminated, truncated, _ = env.step(a)
@@ -144,7 +144,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                 q, q_next = q_next, q
                 s = s_next
                 if not (training and rule == td.SARSA):
-                    a_next = td.epsilon_greedy(q, epsilon, rng)
+                    a_next = td.choose(q, epsilon, training, rng)
                 a = a_next
             log.returns[row, e] = G
             log.lengths[row, e] = t

@@ -113,23 +113,101 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def apply_overrides(data: dict, overrides: dict[str, Any]) -> dict:
+def _related(key: str, other: str) -> str | None:
+    """How a grid or case key ``other`` relates to an override of ``key``.
+
+    ``"same"`` (the same key), ``"child"`` (``other`` sets a part of what the
+    override replaces, e.g. ``exploration.epsilon.init`` under
+    ``exploration.epsilon``), ``"parent"`` (``other`` sets a mapping that holds
+    the override, e.g. ``exploration.epsilon`` for ``exploration.epsilon.init``),
+    or ``None``.
+    """
+    if other == key:
+        return "same"
+    if other.startswith(key + "."):
+        return "child"
+    if key.startswith(other + "."):
+        return "parent"
+    return None
+
+
+def _override_inside(value: Any, key: str, parent: str, override: Any) -> Any:
+    """``value`` (what a grid or case gives to ``parent``) with the override's part replaced."""
+    if not isinstance(value, dict):
+        return value  # not a mapping: validation will name the key
+    value = copy.deepcopy(value)
+    set_dotted(value, key[len(parent) + 1:], copy.deepcopy(override))
+    return value
+
+
+def case_label(case: dict, case_index: int) -> str:
+    """The label of a case without one: its keys and values (``epsilon=0.2, q_init=50``)."""
+    return ", ".join(f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in case.items()
+                     if k not in ("label", OVERRIDDEN)) or f"case {case_index}"
+
+
+def apply_overrides(data: dict, overrides: dict[str, Any], notices: list[str] | None = None) -> dict:
     """A copy of ``data`` with dotted-key overrides applied.
 
-    An override of a key that the grid or the cases vary fixes it: the key is
-    taken out of the grid and the cases, so the override is what runs.
+    An override of a key fixes it for every configuration: the key leaves the
+    grid and the cases (a key below it too), and where a grid or case sets a
+    mapping that holds the key, the override replaces that part of it.  A case
+    the override changed no longer is what its label says, so it is relabelled
+    from what it now sets, and ``notices`` (if given) receives one sentence per
+    override that relabelled cases.
     """
     data = copy.deepcopy(data)
     for key, value in overrides.items():
         if not key.startswith("grid.") and key not in ("grid", "cases"):
-            if isinstance(data.get("grid"), dict):
-                data["grid"].pop(key, None)
-            if isinstance(data.get("cases"), list):
-                for case in data["cases"]:
-                    if isinstance(case, dict):
-                        case.pop(key, None)
+            grid = data.get("grid")
+            if isinstance(grid, dict):
+                for other in list(grid):
+                    relation = _related(key, other)
+                    if relation in ("same", "child"):
+                        grid.pop(other)
+                    elif relation == "parent" and isinstance(grid[other], list):
+                        grid[other] = [_override_inside(v, key, other, value) for v in grid[other]]
+            cases = data.get("cases")
+            if isinstance(cases, list):
+                relabelled = []
+                for index, case in enumerate(cases):
+                    if not isinstance(case, dict):
+                        continue
+                    touched = False
+                    old = case.get("label", case_label(case, index))
+                    for other in [k for k in case if k != "label"]:
+                        relation = _related(key, other)
+                        if relation in ("same", "child"):
+                            case.pop(other)
+                            touched = True
+                        elif relation == "parent":
+                            case[other] = _override_inside(case[other], key, other, value)
+                            touched = True
+                    if touched:
+                        case[OVERRIDDEN] = {**case.get(OVERRIDDEN, {}), key: value}
+                        case["label"] = _relabel(case, index)
+                        relabelled.append(f"{old!r} → {case['label']!r}")
+                if relabelled and notices is not None:
+                    notices.append(f"--set {key}={readable(value)}: replaces what cases set, so they are "
+                                   f"relabelled: {'; '.join(relabelled)}")
         set_dotted(data, key, value)
+    for case in data.get("cases") or []:
+        if isinstance(case, dict):
+            case.pop(OVERRIDDEN, None)
     return data
+
+
+#: Bookkeeping key inside a case while overrides are applied: which overrides replaced its values.
+OVERRIDDEN = "\0overridden"
+
+
+def _relabel(case: dict, index: int) -> str:
+    """A case's label after overrides: what it still sets, then the overrides that replaced its values."""
+    own = {k: v for k, v in case.items() if k not in ("label", OVERRIDDEN)}
+    parts = [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in own.items()]
+    parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in case.get(OVERRIDDEN, {}).items()
+              if not any(_related(k, o) == "parent" for o in own)]
+    return ", ".join(parts) or f"case {index}"
 
 
 # ------------------------------------------------------------------ validation
@@ -217,20 +295,27 @@ def readable(value: Any) -> Any:
     return value
 
 
-def expand(raw: dict) -> tuple[Study, list[Configuration]]:
-    """Validate a study and cross its cases with its grid into configurations."""
+def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Configuration]]:
+    """Validate a study and cross its cases with its grid into configurations.
+
+    Configurations that resolve to the same settings (two cases an override
+    made equal, or a study that lists one twice) run once: the first is kept,
+    and ``notices`` (if given) receives a sentence naming the ones merged into it.
+    """
     study = validate(raw)
     cases = raw.get("cases") or [{}]
     grid = raw.get("grid") or {}
     keys = list(grid)
     configurations: list[Configuration] = []
+    seen: dict[str, Configuration] = {}
+    merged: dict[int, list[str]] = {}
     for case_index, case in enumerate(cases):
         if not isinstance(case, dict):
             raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {case!r}")
         case = dict(case)
-        case_label = case.pop("label", None)
-        if raw.get("cases") and case_label is None:
-            case_label = ", ".join(f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in case.items()) or f"case {case_index}"
+        label_of_case = case.pop("label", None)
+        if raw.get("cases") and label_of_case is None:
+            label_of_case = case_label(case, case_index)
         for combo in itertools.product(*(grid[k] for k in keys)):
             values = {**case, **dict(zip(keys, combo))}
             resolved = copy.deepcopy({k: v for k, v in raw.items() if k not in ("grid", "cases")})
@@ -240,15 +325,27 @@ def expand(raw: dict) -> tuple[Study, list[Configuration]]:
                 set_dotted(resolved, key, copy.deepcopy(value))
             where = ", ".join(f"{k}={readable(v)!r}" for k, v in values.items())
             config = validate(resolved, context=f"in configuration ({where}): " if where else "")
-            parts = [str(case_label)] if case_label is not None else []
+            parts = [str(label_of_case)] if label_of_case is not None else []
             parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in zip(keys, combo)]
-            configurations.append(
-                Configuration(
-                    index=len(configurations),
-                    label=", ".join(parts) or study.name,
-                    case=None if case_label is None else str(case_label),
-                    values=values,
-                    study=config,
-                )
+            label = ", ".join(parts) or study.name
+            fingerprint = repr(config.model_dump(mode="json"))
+            if fingerprint in seen:
+                merged.setdefault(seen[fingerprint].index, []).append(label)
+                continue
+            configuration = Configuration(
+                index=len(configurations),
+                label=label,
+                case=None if label_of_case is None else str(label_of_case),
+                values=values,
+                study=config,
             )
+            seen[fingerprint] = configuration
+            configurations.append(configuration)
+    if notices is not None:
+        for index, labels in merged.items():
+            kept = configurations[index].label
+            others = ", ".join(repr(x) for x in labels if x != kept)
+            same = f" (and {others})" if others else ""
+            notices.append(f"{len(labels) + 1} configurations resolve to the same settings as {kept!r}{same}: "
+                           "it runs once")
     return study, configurations

@@ -77,8 +77,32 @@ def tabular_update(w, action, state_index, alpha, delta):
 
 
 @njit(cache=True)
+def greedy_first(q):
+    """The greedy action of a trained agent: ``argmax_a q(a)``, the lowest index among equal values.
+
+    This is the one rule by which a trained agent chooses wherever it is
+    evaluated or deployed: the test phase, ``load_agent(...).act``,
+    ``tdlab render``, ``tdlab export`` and the standard-library runtime.  It
+    needs no random stream, so the same agent makes the same choice on a robot,
+    in a video and in the test phase.  (It is the runtime's loop: a strictly
+    larger value replaces the best so far.)
+    """
+    best = q[0]
+    best_a = 0
+    for a in range(1, q.shape[0]):
+        v = q[a]
+        better = v > best
+        best_a = a if better else best_a
+        best = v if better else best
+    return best_a
+
+
+@njit(cache=True)
 def greedy(q, rng):
-    """An action of largest ``q``; ties are broken uniformly at random.
+    """An action of largest ``q``; ties are broken uniformly at random (the behaviour policy's greedy step).
+
+    Training breaks ties at random so that equal estimates (a fresh table, or
+    Q₀ = 0 everywhere) do not all push the agent the same way.
 
     One pass with selects instead of branches (the comparison of action values
     is unpredictable, and a mispredicted branch costs more than the rest of the
@@ -110,6 +134,14 @@ def epsilon_greedy(q, epsilon, rng):
     if epsilon > 0.0 and uniform(rng) < epsilon:
         return integer(rng, q.shape[0])
     return greedy(q, rng)
+
+
+@njit(cache=True)
+def choose(q, epsilon, training, rng):
+    """The action an agent takes: ε-greedy while training, :func:`greedy_first` when evaluated."""
+    if training:
+        return epsilon_greedy(q, epsilon, rng)
+    return greedy_first(q)
 
 
 @njit(cache=True)
