@@ -18,8 +18,10 @@ from tdlab.engine.agents import Agent, EpisodeLog, make_agent
 from tdlab.engine.compiled_runner import Progress, run_compiled
 from tdlab.engine.python_runner import make_env, run_agent_python
 from tdlab.envs.compiled import COMPILED_ENVS
+from tdlab.envs.user_modules import import_env_modules
 from tdlab.errors import UserError
 from tdlab.experiment.config import BinsFeatures, DiscreteFeatures
+from tdlab.features.discrete import discrete_index
 from tdlab.experiment.study import Configuration
 
 Engine = Literal["auto", "compiled", "python"]
@@ -29,6 +31,7 @@ ENGINES = ("auto", "compiled", "python")
 def _spaces(study) -> tuple[int, int, int | None]:
     """(observation dimension, number of actions, number of discrete observations or None)."""
     env_id = study.env.id
+    import_env_modules(study.env)
     if env_id not in gym.envs.registry:
         raise UserError(f"env.id: unknown environment {env_id!r} (not registered with Gymnasium)")
     try:
@@ -41,11 +44,14 @@ def _spaces(study) -> tuple[int, int, int | None]:
         env.close()
     if not isinstance(act_space, gym.spaces.Discrete):
         raise UserError(f"env.id: {env_id} has a {type(act_space).__name__} action space; tdlab needs Discrete actions")
-    if isinstance(obs_space, gym.spaces.Discrete):
-        return 1, int(act_space.n), int(obs_space.n)
+    index = discrete_index(obs_space)
+    if index is not None:
+        return 1, int(act_space.n), index.n_states
     if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1:
         return int(obs_space.shape[0]), int(act_space.n), None
-    raise UserError(f"env.id: {env_id} has a {obs_space} observation space; tdlab needs a 1-D Box or Discrete")
+    raise UserError(f"env.id: {env_id} has a {obs_space} observation space; the python path takes a 1-D Box "
+                    "(features bins or random_units), or a Discrete, a Tuple of Discrete or a MultiDiscrete "
+                    "(features discrete: one table index)")
 
 
 def _check_features(study, obs_dim: int, n_discrete: int | None) -> None:
@@ -55,10 +61,19 @@ def _check_features(study, obs_dim: int, n_discrete: int | None) -> None:
                         f"with learner.kind: tabular (got {features.kind!r})")
     if n_discrete is None and isinstance(features, DiscreteFeatures):
         raise UserError(f"features.kind: {study.env.id} has Box observations, which are no table index; "
-                        "use bins or random_units (got 'discrete')")
+                        "give features (kind: bins with bins, low and high; or random_units with learner.kind: "
+                        "linear); 'discrete', also the default of a tabular learner without features, is for "
+                        "Discrete observations")
     if isinstance(features, BinsFeatures) and len(features.bins) != obs_dim:
         raise UserError(f"features.bins: {study.env.id} observations have {obs_dim} dimensions, "
                         f"got bins for {len(features.bins)}")
+    heatmap = study.plots.value_heatmap
+    for name, dim in (("x", heatmap.x), ("y", heatmap.y)):
+        if dim is not None and dim >= obs_dim:
+            raise UserError(f"plots.value_heatmap.{name}: {study.env.id} observations have dimensions "
+                            f"0 … {obs_dim - 1} (got {dim})")
+    if heatmap.y is not None and heatmap.x == heatmap.y:
+        raise UserError(f"plots.value_heatmap: x and y must be two different dimensions (both are {heatmap.x})")
 
 
 def uses_compiled(study, engine: Engine) -> bool:

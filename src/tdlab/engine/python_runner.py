@@ -17,9 +17,11 @@ from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.random import env_seed
 from tdlab.envs.compiled import COMPILED_ENVS, env_stats_reset, env_stats_update
+from tdlab.envs.user_modules import import_env_modules
 from tdlab.exploration.schedules import encode, epsilon_at
 from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
 from tdlab.features import bins, random_units
+from tdlab.features.discrete import discrete_index
 from tdlab.learners import td
 
 
@@ -31,6 +33,7 @@ def make_env(study, render_mode: str | None = None) -> gym.Env:
     terrain and bounds: the same dynamics to the last bit and the same seeded
     resets (tested), plus the reward variant.
     """
+    import_env_modules(study.env)
     env_id, kwargs = study.env.id, dict(study.env.kwargs)
     cap = study.env.max_episode_steps
     if env_id == "MountainCar-v0" and "reward" in kwargs:
@@ -40,21 +43,30 @@ def make_env(study, render_mode: str | None = None) -> gym.Env:
         cap = cap or gym.spec("MountainCar-v0").max_episode_steps
     if cap is not None:
         kwargs["max_episode_steps"] = cap
-    return gym.make(env_id, render_mode=render_mode, **kwargs)
+    if render_mode is not None:  # only when asked: a user's env need not take the argument
+        kwargs["render_mode"] = render_mode
+    return gym.make(env_id, **kwargs)
 
 
 class Featurizer:
     """Observation → dense features (linear learner) or a table index (tabular)."""
 
-    def __init__(self, agent: Agent):
+    def __init__(self, agent: Agent, observation_space: gym.Space | None = None):
         self.features = agent.study.features
         self.agent = agent
         self.unit_WT = np.ascontiguousarray(agent.unit_W.T)
+        self.discrete = None
+        if isinstance(self.features, DiscreteFeatures):
+            if observation_space is None:
+                env = make_env(agent.study)
+                observation_space = env.observation_space
+                env.close()
+            self.discrete = discrete_index(observation_space)
 
     def __call__(self, obs, x: np.ndarray) -> int:
         f = self.features
-        if isinstance(f, DiscreteFeatures):
-            return int(obs)
+        if self.discrete is not None:
+            return self.discrete(obs)
         obs = np.asarray(obs, dtype=np.float64).reshape(-1)
         if isinstance(f, RandomUnitsFeatures):
             random_units.compute(obs, self.unit_WT, self.agent.unit_b, self.agent.activation_code, x)
@@ -85,7 +97,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     """Train then test one agent on its Gymnasium environment; fill ``log`` row ``row``."""
     study = agent.study
     env = make_env(study)
-    featurize = Featurizer(agent)
+    featurize = Featurizer(agent, env.observation_space)
     linear = study.learner.kind == "linear"
     rule = td.RULE_CODE[study.learner.rule]
     gamma = study.learner.gamma

@@ -95,13 +95,27 @@ class Exploration(Strict):
         return value
 
 
+MODULE_NAME = r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$"
+
+
 class EnvSpec(BaseModel):
-    """A Gymnasium environment id, its step cap, and its keyword arguments."""
+    """A Gymnasium environment id, its step cap, and its keyword arguments.
+
+    ``import`` names modules to import before the id is looked up (they
+    register the user's own environments with Gymnasium).  Importing runs the
+    module's code, which is why it must be written in the study file.
+    """
 
     model_config = ConfigDict(extra="allow", frozen=True)
 
     id: str
     max_episode_steps: Annotated[int, Field(ge=1)] | None = None
+    modules: list[Annotated[str, Field(pattern=MODULE_NAME, max_length=200)]] = Field(default=[], alias="import")
+
+    @field_validator("modules", mode="before")
+    @classmethod
+    def _one_or_many(cls, value):
+        return [value] if isinstance(value, str) else value
 
     @property
     def kwargs(self) -> dict[str, Any]:
@@ -185,6 +199,29 @@ class Learner(Strict):
     q_init: Union[Annotated[float, Field(allow_inf_nan=False)], UniformInit] = 0.0
 
 
+class LearningCurvesHints(Strict):
+    """Which varied keys make the rows, columns and lines of the learning-curve figure."""
+
+    rows: str | None = None
+    cols: str | None = None
+    hue: str | None = None
+
+
+class ValueHeatmapHints(Strict):
+    """The two observation dimensions of the value heatmaps (the others are averaged)."""
+
+    x: Annotated[int, Field(ge=0)] = 0
+    y: Annotated[int, Field(ge=0)] | None = None  # default: 1 for 2-D observations, else 2
+
+
+class PlotHints(Strict):
+    """Optional hints for the figures; unknown keys are refused like everywhere else."""
+
+    learning_curves: LearningCurvesHints = LearningCurvesHints()
+    value_heatmap: ValueHeatmapHints = ValueHeatmapHints()
+    window: Annotated[int, Field(ge=1)] = 100  # episodes per window of the windowed-return figure
+
+
 class Study(Strict):
     """One configuration of a study after its grid and cases are expanded (or the study itself)."""
 
@@ -201,7 +238,7 @@ class Study(Strict):
     grid: dict[str, list[Any]] = {}
     cases: list[dict[str, Any]] = []
     snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
-    plots: dict[str, Any] = {}
+    plots: PlotHints = PlotHints()
 
     def snapshot_moments(self) -> list[tuple[str, int]]:
         """``(label, episode)`` of each snapshot: the learned state before that training episode.
@@ -221,6 +258,15 @@ class Study(Strict):
             if isinstance(moment, int) and moment > self.episodes:
                 raise ValueError(f"snapshots: episode {moment} is past the last training episode ({self.episodes})")
         return self
+
+    @model_validator(mode="before")
+    @classmethod
+    def _discrete_features_by_default(cls, data):
+        """A tabular learner without a ``features`` key reads a Discrete observation as its table index."""
+        if isinstance(data, dict) and "features" not in data and isinstance(data.get("learner"), dict) \
+                and data["learner"].get("kind") == "tabular":
+            data = {**data, "features": {"kind": "discrete"}}
+        return data
 
     @model_validator(mode="before")
     @classmethod

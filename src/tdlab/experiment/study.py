@@ -190,11 +190,20 @@ def apply_overrides(data: dict, overrides: dict[str, Any], notices: list[str] | 
                 if relabelled and notices is not None:
                     notices.append(f"--set {key}={readable(value)}: replaces what cases set, so they are "
                                    f"relabelled: {'; '.join(relabelled)}")
+            _drop_plot_hints(data, key)
         set_dotted(data, key, value)
     for case in data.get("cases") or []:
         if isinstance(case, dict):
             case.pop(OVERRIDDEN, None)
     return data
+
+
+def _drop_plot_hints(data: dict, key: str) -> None:
+    """Forget learning-curve hints that name a key an override fixed (it no longer varies)."""
+    hints = (data.get("plots") or {}).get("learning_curves")
+    if isinstance(hints, dict):
+        for name in [n for n, v in hints.items() if isinstance(v, str) and _related(key, v) in ("same", "child")]:
+            hints.pop(name)
 
 
 #: Bookkeeping key inside a case while overrides are applied: which overrides replaced its values.
@@ -295,6 +304,20 @@ def readable(value: Any) -> Any:
     return value
 
 
+def _check_plot_hints(study: Study, grid_keys: list[str], cases: list) -> None:
+    """``plots.learning_curves`` may only name a key the study varies (or ``case``)."""
+    varied = set(grid_keys) | {k for c in cases if isinstance(c, dict) for k in c if k != "label"}
+    if cases:
+        varied.add("case")
+    hints = study.plots.learning_curves
+    for name in ("rows", "cols", "hue"):
+        key = getattr(hints, name)
+        if key is not None and key not in varied:
+            choices = ", ".join(sorted(varied)) or "none: the study varies nothing"
+            raise UserError(f"plots.learning_curves.{name}: {key!r} is not a key the grid or the cases vary "
+                            f"(they vary: {choices})")
+
+
 def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Configuration]]:
     """Validate a study and cross its cases with its grid into configurations.
 
@@ -306,6 +329,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
     cases = raw.get("cases") or [{}]
     grid = raw.get("grid") or {}
     keys = list(grid)
+    _check_plot_hints(study, keys, raw.get("cases") or [])
     configurations: list[Configuration] = []
     seen: dict[str, Configuration] = {}
     merged: dict[int, list[str]] = {}
