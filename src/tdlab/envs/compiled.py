@@ -88,7 +88,7 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
         kind=ROBOT, obs_dim=len(robot.THESIS_RAYS) + 2, n_actions=robot.N_ACTIONS, default_max_episode_steps=1000,
         make_params=robot.make_params,
         kwargs=("map", "rays", "ray_range", "ray_step", "speed", "turn", "reward_move", "reward_target",
-                "reward_wall"),
+                "reward_wall", "start_region"),
         stats=robot.STATS, obs_dim_of=robot.obs_dim_of,
     ),
 }

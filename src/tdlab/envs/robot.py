@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
+from tdlab.engine.random import uniform
 from tdlab.envs.arena import Arena, load_arena
 from tdlab.envs.rendered_env import RenderedEnv
 
@@ -51,7 +52,13 @@ STATS = ("success",)
  P_ARENA_W, P_ARENA_H, P_N_WALLS) = range(22)
 P_RAYS = 22
 P_WALLS = P_RAYS + MAX_RAYS
-N_PARAMS = P_WALLS + 4 * MAX_WALLS
+#: The start region: enabled (0/1), then x, y and heading ranges ``[low, high]``.
+P_REGION = P_WALLS + 4 * MAX_WALLS
+N_PARAMS = P_REGION + 7
+#: Draws of a random start pose before the map's own start is used (documented; a region
+#: whose free share is too small for this is refused when the environment is made).
+START_DRAWS = 1000
+MIN_FREE_SHARE = 0.05
 
 
 def _finite(value, key: str) -> float:
@@ -63,7 +70,7 @@ def _finite(value, key: str) -> float:
 
 
 def make_params(map=None, rays=THESIS_RAYS, ray_range=300.0, ray_step=4.0, speed=5.0, turn=10.0,
-                reward_move=-0.1, reward_target=10.0, reward_wall=-10.0) -> np.ndarray:
+                reward_move=-0.1, reward_target=10.0, reward_wall=-10.0, start_region=None) -> np.ndarray:
     """The kernel's parameter vector from the environment's keyword arguments (validated)."""
     from tdlab.errors import UserError
 
@@ -88,7 +95,43 @@ def make_params(map=None, rays=THESIS_RAYS, ray_range=300.0, ray_step=4.0, speed
     params[P_RAYS:P_RAYS + len(angles)] = angles
     for i, wall in enumerate(arena.walls):
         params[P_WALLS + 4 * i: P_WALLS + 4 * i + 4] = wall
+    if start_region is not None:
+        params[P_REGION:P_REGION + 7] = (1.0, *_start_region(start_region, arena))
+        _check_free_share(params)
     return params
+
+
+def _start_region(region, arena: Arena) -> tuple[float, ...]:
+    """``{x: [lo, hi], y: [lo, hi], heading: [lo, hi]}`` (heading optional, default the map's) → six numbers."""
+    from tdlab.errors import UserError
+
+    if not isinstance(region, dict) or not {"x", "y"} <= set(region) or not set(region) <= {"x", "y", "heading"}:
+        raise UserError(f"env.start_region: needs {{x: [low, high], y: [low, high], heading: [low, high]}} "
+                        f"(heading optional; got {str(region)[:80]})")
+    bounds = {"x": (0.0, arena.width), "y": (0.0, arena.height), "heading": (-360.0, 360.0)}
+    values = []
+    for key in ("x", "y", "heading"):
+        pair = region.get(key, [arena.start[2], arena.start[2]])
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise UserError(f"env.start_region.{key}: needs [low, high] (got {str(pair)[:80]})")
+        low, high = (_finite(v, f"start_region.{key}") for v in pair)
+        if not (bounds[key][0] <= low <= high <= bounds[key][1]):
+            raise UserError(f"env.start_region.{key}: needs {bounds[key][0]:g} ≤ low ≤ high ≤ {bounds[key][1]:g} "
+                            f"(got [{low:g}, {high:g}])")
+        values += [low, high]
+    return tuple(values)
+
+
+def _check_free_share(params: np.ndarray) -> None:
+    """Refuse a start region where the car fits (no wall, not in the target) in under 5% of its area."""
+    from tdlab.errors import UserError
+
+    grid = np.random.default_rng(0).uniform(size=(2000, 2))
+    x_lo, x_hi, y_lo, y_hi = params[P_REGION + 1:P_REGION + 5]
+    free = np.mean([contact(params, x_lo + u * (x_hi - x_lo), y_lo + v * (y_hi - y_lo)) == FREE for u, v in grid])
+    if free < MIN_FREE_SHARE:
+        raise UserError(f"env.start_region: the car fits (clear of walls and outside the target) in {free:.1%} of "
+                        f"the region; it needs at least {MIN_FREE_SHARE:.0%}")
 
 
 def obs_dim_of(kwargs: dict) -> int:
@@ -98,10 +141,25 @@ def obs_dim_of(kwargs: dict) -> int:
 
 @njit(cache=True)
 def reset(params, state, rng):
-    """The map's start pose (deterministic)."""
+    """The map's start pose, or with ``start_region`` a pose drawn from the agent's stream.
+
+    The pose is uniform over the region (x, y, heading), redrawn while the car
+    would touch a wall or the target; after ``START_DRAWS`` draws without a free
+    pose (a region that is almost all wall) the map's own start is used.
+    """
     state[0] = params[P_START_X]
     state[1] = params[P_START_Y]
     state[2] = params[P_START_H]
+    if params[P_REGION] == 0.0:
+        return
+    r = P_REGION + 1
+    for _ in range(START_DRAWS):
+        x = params[r] + uniform(rng) * (params[r + 1] - params[r])
+        y = params[r + 2] + uniform(rng) * (params[r + 3] - params[r + 2])
+        h = params[r + 4] + uniform(rng) * (params[r + 5] - params[r + 4])
+        if contact(params, x, y) == FREE:
+            state[0], state[1], state[2] = x, y, h
+            return
 
 
 @njit(cache=True)
@@ -196,17 +254,31 @@ def step(params, state, action):
     theta = math.radians(state[2])
     state[0] += params[P_SPEED] * -math.sin(theta)
     state[1] += params[P_SPEED] * -math.cos(theta)
-    w, h = params[P_CAR_W], params[P_CAR_H]
-    cx, cy = state[0] - w / 2, state[1] - h / 2
-    if _overlaps(cx, cy, w, h, params[P_TARGET_X], params[P_TARGET_Y], params[P_TARGET_W], params[P_TARGET_H]):
+    touched = contact(params, state[0], state[1])
+    if touched == TARGET:
         return params[P_R_TARGET], True
-    if cx < 0.0 or cy < 0.0 or cx + w > params[P_ARENA_W] or cy + h > params[P_ARENA_H]:
+    if touched == WALL:
         return params[P_R_WALL], True
+    return params[P_R_MOVE], False
+
+
+FREE, TARGET, WALL = 0, 1, 2
+
+
+@njit(cache=True)
+def contact(params, x, y):
+    """What the car centred at (x, y) touches: ``TARGET`` (checked first), ``WALL`` (or the arena's edge), ``FREE``."""
+    w, h = params[P_CAR_W], params[P_CAR_H]
+    cx, cy = x - w / 2, y - h / 2
+    if _overlaps(cx, cy, w, h, params[P_TARGET_X], params[P_TARGET_Y], params[P_TARGET_W], params[P_TARGET_H]):
+        return TARGET
+    if cx < 0.0 or cy < 0.0 or cx + w > params[P_ARENA_W] or cy + h > params[P_ARENA_H]:
+        return WALL
     for i in range(int(params[P_N_WALLS])):
         k = P_WALLS + 4 * i
         if _overlaps(cx, cy, w, h, params[k], params[k + 1], params[k + 2], params[k + 3]):
-            return params[P_R_WALL], True
-    return params[P_R_MOVE], False
+            return WALL
+    return FREE
 
 
 @njit(cache=True)
@@ -229,7 +301,9 @@ class CollisionAvoidanceEnv(RenderedEnv, gym.Env):
     Keyword arguments: ``map`` (a path to a YAML/JSON map; default the thesis
     arena), ``rays`` (angles relative to the heading, degrees), ``ray_range``,
     ``ray_step``, ``speed``, ``turn``, ``reward_move``, ``reward_target``,
-    ``reward_wall``.  Steps with the same kernel the compiled engine runs.
+    ``reward_wall``, ``start_region`` (``{x: [lo, hi], y: [lo, hi], heading:
+    [lo, hi]}``: a random start pose per episode; default the map's fixed
+    start).  Steps with the same kernel the compiled engine runs.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
@@ -253,7 +327,9 @@ class CollisionAvoidanceEnv(RenderedEnv, gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        reset(self.params, self.state, np.ones(4, dtype=np.uint64))
+        # A random start (start_region) draws from a stream seeded by the env's own np_random.
+        stream = self.np_random.integers(1, 2**63, size=4, dtype=np.uint64)
+        reset(self.params, self.state, stream)
         if self.render_mode == "human":
             self.render()
         return self._observation(), {}
