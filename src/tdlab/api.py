@@ -61,6 +61,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
     start = time.perf_counter()
     log = simulate(prepared.agents, prepared.compiled, progress)
     seconds = time.perf_counter() - start
+    simulation_seconds = max(seconds - log.compile_seconds, 0.0)
     agents = agents_table(prepared.agents, prepared.configurations, log)
     episodes = episodes_table(prepared.agents, prepared.configurations, log)
     summary = summary_table(episodes, agents, {c.index: c.study.episodes for c in prepared.configurations})
@@ -84,7 +85,9 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "configurations": len(prepared.configurations),
         "agent_steps": int(log.steps),
         "seconds": round(seconds, 3),
-        "agent_steps_per_second": round(log.steps / seconds, 1) if seconds > 0 else None,
+        "compile_seconds": round(log.compile_seconds, 6),
+        "simulation_seconds": round(simulation_seconds, 6),
+        "agent_steps_per_second": round(log.steps / simulation_seconds, 1) if simulation_seconds > 0 else None,
         "notices": list(prepared.notices),
         "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }

@@ -84,7 +84,11 @@ def print_summary(summary) -> None:
             cells.append(f"{row['train_success_rate']:.1%} / " + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
         cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
         table.add_row(*cells)
-    out.print(table)
+    # Piped (CI logs, `| tee`): no terminal width to fit, so keep every column whole.
+    if out.is_terminal:
+        out.print(table)
+    else:
+        Console(width=1000).print(table)
 
 
 @app.command()
@@ -128,7 +132,7 @@ def run(
         console.print(f"[yellow]note:[/] {notice}", highlight=False)
     console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
                   f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)")
-    started = time.perf_counter()
+    started_simulation = [time.perf_counter()]
     steps = [0]
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("episodes"), TimeElapsedColumn(), TextColumn("{task.fields[rate]}")]
@@ -137,8 +141,11 @@ def run(
             task = bar.add_task("training", total=prepared.total_episodes, rate="")
 
             def progress(done: int, new_steps: int) -> None:
+                if done == 0 and new_steps == 0:  # compiled: the throughput counts from here
+                    started_simulation[0] = time.perf_counter()
+                    return
                 steps[0] += new_steps
-                elapsed = max(time.perf_counter() - started, 1e-9)
+                elapsed = max(time.perf_counter() - started_simulation[0], 1e-9)
                 bar.update(task, advance=done, rate=f"{steps[0] / elapsed:,.0f} agent-steps/s")
 
             results = execute(prepared, progress)
@@ -152,7 +159,12 @@ def run(
         return
     print_summary(results.summary)
     rate = results.run.get("agent_steps_per_second") or 0
-    out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['seconds']:.1f} s ({rate:,.0f} per second)")
+    compile_seconds = results.run.get("compile_seconds", 0.0)
+    out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['simulation_seconds']:.1f} s of simulation "
+              f"({rate:,.0f} per second)")
+    if compile_seconds >= 1.0:
+        out.print(f"compiling the engine took {compile_seconds:.1f} s more (once per tdlab version and kind of "
+                  "study: the compiled code is cached, so later runs start in seconds)")
     out.print(f"run folder: {target}")
     if plots:
         out.print(f"figures:    {target / rundir.PLOTS_DIR}")

@@ -87,6 +87,8 @@ class EpisodeLog:
     epsilons: np.ndarray  # (N, E) float64
     diverged_at: np.ndarray  # (N,) int64, −1 if the agent never diverged
     steps: int = 0
+    #: Seconds spent compiling the kernel (or loading it from numba's cache) before simulating.
+    compile_seconds: float = 0.0
     #: Per-episode environment statistics by name (``success``, ``max_position``), NaN where absent.
     stats: dict[str, np.ndarray] = field(default_factory=dict)
 

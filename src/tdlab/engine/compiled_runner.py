@@ -7,6 +7,7 @@ in arrays, so chunking does not change any result.
 
 from __future__ import annotations
 
+import time
 from typing import Callable
 
 import numba
@@ -19,7 +20,8 @@ from tdlab.exploration import schedules
 from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures
 from tdlab.learners.td import RULE_CODE
 
-#: Progress callback: (agent-episodes finished, agent-steps taken) since the last call.
+#: Progress callback: (agent-episodes finished, agent-steps taken) since the last call;
+#: ``(0, 0)`` once the kernel is compiled and the simulation starts.
 Progress = Callable[[int, int], None]
 
 
@@ -82,6 +84,19 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     # Chunk boundaries include every snapshot moment, so a snapshot is taken between chunks.
     due = {e for a in agents for _, e in a.study.snapshot_moments()}
     bounds = sorted(set(range(0, total, step)) | {e for e in due if e < total} | {total})
+    # An empty call (no episodes) compiles the kernel, or loads it from the cache, before any
+    # simulation: its time is reported apart, so the throughput is the simulation's own.
+    started = time.perf_counter()
+    kernel.run_population(
+        0, 0, n_train, n_test, max_steps,
+        env.kind, env_params, obs_dim,
+        feat_kind, unit_W, unit_b, activation, low, high, count,
+        learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
+        w, rng, ret, length, eps_out, stats_out, diverged_at, order,
+    )  # fmt: skip
+    log.compile_seconds += time.perf_counter() - started
+    if progress is not None:
+        progress(0, 0)
     for start, stop in zip(bounds[:-1], bounds[1:]):
         if start in due:
             for k, agent in enumerate(agents):
