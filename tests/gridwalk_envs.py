@@ -33,3 +33,26 @@ class GridWalk(gym.Env):
 if "tdlabtest/GridWalk-v0" not in gym.envs.registry:
     gym.register("tdlabtest/GridWalk-v0", entry_point=GridWalk, max_episode_steps=50)
 IMPORTED.append(True)
+
+
+class Coin(gym.Env):
+    """``tdlabtest/Coin-v0``: one state, one action, one step; episode k pays ``REWARDS[k % 7]``."""
+
+    REWARDS = (1.0, -2.0, 0.5, 3.0, -1.0, 2.5, 0.0)
+
+    def __init__(self):
+        self.observation_space = gym.spaces.Discrete(1)
+        self.action_space = gym.spaces.Discrete(1)
+        self.episode = -1
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode += 1
+        return 0, {}
+
+    def step(self, action):
+        return 0, self.REWARDS[self.episode % len(self.REWARDS)], True, False, {}
+
+
+if "tdlabtest/Coin-v0" not in gym.envs.registry:
+    gym.register("tdlabtest/Coin-v0", entry_point=Coin)

@@ -39,7 +39,7 @@ class Prepared:
 
     @property
     def total_episodes(self) -> int:
-        return sum(a.study.episodes + a.study.test_episodes for a in self.agents)
+        return sum(a.n_episodes for a in self.agents)
 
 
 def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[str, Any] | None = None,
@@ -71,6 +71,8 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         for label, w in agent.snapshots.items():
             snapshots[f"{agent.index}/{label}"] = w
         learned[f"{agent.index}/w"] = agent.w
+        if agent.visits.size:
+            learned[f"{agent.index}/visits"] = agent.visits
         if agent.unit_W.size:
             learned[f"{agent.index}/unit_W"] = agent.unit_W
             learned[f"{agent.index}/unit_b"] = agent.unit_b

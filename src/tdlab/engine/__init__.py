@@ -109,7 +109,7 @@ def build_agents(configurations: list[Configuration], engine: Engine = "auto") -
 
 def simulate(agents: list[Agent], compiled: list[bool], progress: Progress | None = None) -> EpisodeLog:
     """Run every agent (training, then the greedy test phase) and log their episodes."""
-    width = max(a.study.episodes + a.study.test_episodes for a in agents)
+    width = max(a.n_episodes for a in agents)
     log = EpisodeLog.empty(len(agents), width)
     groups: dict[tuple, list[int]] = defaultdict(list)
     for agent, on_kernel in zip(agents, compiled):

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tdlab.engine.random import init_generator, kernel_state
-from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures, UniformInit
+from tdlab.engine.random import STREAM_EVAL, init_generator, kernel_state
+from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures, UniformInit, VisitCountStepSize
 from tdlab.experiment.study import Configuration
 from tdlab.features.random_units import ACTIVATION_CODE, draw_units
 
@@ -33,6 +33,19 @@ class Agent:
     unit_b: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: Snapshot label → copy of ``w`` taken before that training episode.
     snapshots: dict[str, np.ndarray] = field(default_factory=dict)
+    #: xoshiro256** state of the evaluation episodes' stream (``evaluation``).
+    eval_rng: np.ndarray = field(default_factory=lambda: np.ones(4, dtype=np.uint64))
+    #: N(s, a), shaped like ``w``, for the visit-count step size (else empty).
+    visits: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    @property
+    def n_episodes(self) -> int:
+        """Engine episodes: training, evaluation and test."""
+        from tdlab.engine.kernel import n_episodes
+
+        study = self.study
+        every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
+        return n_episodes(study.episodes, every, n_eval, study.test_episodes)
 
     def take_snapshots(self, episode: int, w: np.ndarray | None = None) -> None:
         """Store ``w`` (default: the agent's own) under every snapshot label due at ``episode``."""
@@ -64,18 +77,21 @@ def make_agent(index: int, seed_index: int, configuration: Configuration, obs_di
     study = configuration.study
     rng = init_generator(study.seed, seed_index)
     features = study.features
+    eval_rng = kernel_state(study.seed, seed_index, STREAM_EVAL)
     if isinstance(features, RandomUnitsFeatures):
         unit_W, unit_b = draw_units(rng, features.scales, features.units_per_scale, obs_dim)
         w = np.zeros((n_actions, features.n_features))
         return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
-                     unit_W, unit_b)
+                     unit_W, unit_b, eval_rng=eval_rng)
     shape = (n_actions, n_table_states(features, n_discrete))
     q_init = study.learner.q_init
     if isinstance(q_init, UniformInit):
         w = rng.uniform(q_init.low, q_init.high, size=shape)
     else:
         w = np.full(shape, q_init, dtype=np.float64)
-    return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index))
+    visits = np.zeros(shape) if isinstance(study.learner.alpha, VisitCountStepSize) else np.zeros((0, 0))
+    return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
+                 eval_rng=eval_rng, visits=visits)
 
 
 @dataclass
@@ -83,6 +99,7 @@ class EpisodeLog:
     """Per-agent, per-episode records (training episodes first, then test ones)."""
 
     returns: np.ndarray  # (N, E) float64, NaN where an episode did not run
+    discounted: np.ndarray  # (N, E) float64: Σ_t γ^t R_{t+1} with the learner's γ
     lengths: np.ndarray  # (N, E) int64
     epsilons: np.ndarray  # (N, E) float64
     diverged_at: np.ndarray  # (N,) int64, −1 if the agent never diverged
@@ -102,6 +119,7 @@ class EpisodeLog:
     def empty(cls, n_agents: int, n_episodes: int) -> "EpisodeLog":
         return cls(
             returns=np.full((n_agents, n_episodes), np.nan),
+            discounted=np.full((n_agents, n_episodes), np.nan),
             lengths=np.zeros((n_agents, n_episodes), dtype=np.int64),
             epsilons=np.full((n_agents, n_episodes), np.nan),
             diverged_at=np.full(n_agents, -1, dtype=np.int64),

@@ -37,6 +37,9 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     n = len(agents)
     n_train = np.array([s.episodes for s in studies], dtype=np.int64)
     n_test = np.array([s.test_episodes for s in studies], dtype=np.int64)
+    every = np.array([s.evaluation.every if s.evaluation else 0 for s in studies], dtype=np.int64)
+    n_eval = np.array([s.evaluation.episodes if s.evaluation else 0 for s in studies], dtype=np.int64)
+    n_total = np.array([a.n_episodes for a in agents], dtype=np.int64)
     max_steps = np.array([s.env.max_episode_steps or env.default_max_episode_steps for s in studies], dtype=np.int64)
     env_params = _stack([env.params(s.env.id, s.env.kwargs) for s in studies])
     obs_dim = agents[0].obs_dim
@@ -72,9 +75,13 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     eps_params = _stack([p for _, p in encoded])
     w = _stack([a.w for a in agents])
     rng = _stack([a.rng for a in agents], dtype=np.uint64)
+    eval_rng = _stack([a.eval_rng for a in agents], dtype=np.uint64)
+    by_visits = any(a.visits.size for a in agents)
+    visits = _stack([a.visits if by_visits else np.zeros((1, 1)) for a in agents])  # N(s, a), else a dummy
 
-    total = int((n_train + n_test).max())
+    total = int(n_total.max())
     ret = np.full((n, total), np.nan)
+    disc_ret = np.full((n, total), np.nan)
     length = np.zeros((n, total), dtype=np.int64)
     eps_out = np.full((n, total), np.nan)
     stats_out = np.full((n, total, len(env.stats)), np.nan)
@@ -82,17 +89,19 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     step = max(1, -(-total // chunks))
     order = kernel.interleaved_order(n, numba.get_num_threads())
     # Chunk boundaries include every snapshot moment, so a snapshot is taken between chunks.
-    due = {e for a in agents for _, e in a.study.snapshot_moments()}
+    due_at = [{kernel.engine_index(k, int(n_train[i]), int(every[i]), int(n_eval[i])): k
+               for _, k in a.study.snapshot_moments()} for i, a in enumerate(agents)]
+    due = {e for moments in due_at for e in moments}
     bounds = sorted(set(range(0, total, step)) | {e for e in due if e < total} | {total})
     # An empty call (no episodes) compiles the kernel, or loads it from the cache, before any
     # simulation: its time is reported apart, so the throughput is the simulation's own.
     started = time.perf_counter()
     kernel.run_population(
-        0, 0, n_train, n_test, max_steps,
+        0, 0, n_train, n_test, every, n_eval, max_steps,
         env.kind, env_params, obs_dim,
         feat_kind, unit_W, unit_b, activation, low, high, count,
         learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
-        w, rng, ret, length, eps_out, stats_out, diverged_at, order,
+        w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
     )  # fmt: skip
     log.compile_seconds += time.perf_counter() - started
     if progress is not None:
@@ -100,23 +109,28 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     for start, stop in zip(bounds[:-1], bounds[1:]):
         if start in due:
             for k, agent in enumerate(agents):
-                agent.take_snapshots(start, w[k])
+                if start in due_at[k]:
+                    agent.take_snapshots(due_at[k][start], w[k])
         kernel.run_population(
-            start, stop, n_train, n_test, max_steps,
+            start, stop, n_train, n_test, every, n_eval, max_steps,
             env.kind, env_params, obs_dim,
             feat_kind, unit_W, unit_b, activation, low, high, count,
             learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
-            w, rng, ret, length, eps_out, stats_out, diverged_at, order,
+            w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
         )  # fmt: skip
         if progress is not None:
-            finished = np.clip(np.minimum(stop, n_train + n_test) - start, 0, None)
+            finished = np.clip(np.minimum(stop, n_total) - start, 0, None)
             progress(int(finished.sum()), int(length[:, start:stop].sum()))
     for k, agent in enumerate(agents):
         agent.w[...] = w[k]
         agent.rng[...] = rng[k]
-        agent.take_snapshots(total)  # a study without test episodes: "end" is after the last chunk
+        agent.eval_rng[...] = eval_rng[k]
+        if agent.visits.size:
+            agent.visits[...] = visits[k]
+        agent.take_snapshots(agent.study.episodes)  # a study without test episodes: "end" is after the last chunk
     width = log.returns.shape[1]
     log.returns[rows, :total] = ret[:, :width]
+    log.discounted[rows, :total] = disc_ret[:, :width]
     log.lengths[rows, :total] = length[:, :width]
     log.epsilons[rows, :total] = eps_out[:, :width]
     log.diverged_at[rows] = diverged_at

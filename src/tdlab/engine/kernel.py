@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit, prange
 
 from tdlab.envs.compiled import MAX_STATE_DIM, env_reset, env_stats_reset, env_stats_update, env_step
-from tdlab.exploration.schedules import epsilon_at
+from tdlab.exploration.schedules import VISITS, epsilon_at
 from tdlab.features import bins, random_units
 from tdlab.learners.td import (
     SARSA,
@@ -35,6 +35,7 @@ from tdlab.learners.td import (
     linear_value,
     tabular_update,
     td_error,
+    visit_step_size,
 )
 
 #: Feature kinds of the compiled engine.
@@ -72,18 +73,59 @@ def _values(learner_kind, w, x, s, q):
         q[a] = _value(learner_kind, w, a, x, s)
 
 
+TRAIN = 0  # an ε-greedy episode that learns
+EVAL = 1  # a greedy episode between training blocks (``evaluation``), without learning
+TEST = 2  # a greedy episode after training, without learning
+
+
+@njit(cache=True)
+def episode_slot(e, n_train, every, n_eval):
+    """Phase and training index of engine episode ``e``.
+
+    With evaluation (``every`` > 0) the episodes run as blocks of ``every``
+    training episodes, each followed by ``n_eval`` greedy ones, then the rest
+    of training, then the test phase.  Returns ``(phase, k)``: for a training
+    episode ``k`` is its index among the training episodes (its schedules'
+    ``k``); otherwise ``k`` is the number of training episodes before it.
+    """
+    block = every + n_eval
+    n_blocks = n_train // every if every > 0 else 0
+    if e < n_blocks * block:
+        b, r = e // block, e % block
+        if r < every:
+            return TRAIN, b * every + r
+        return EVAL, (b + 1) * every
+    k = n_blocks * every + (e - n_blocks * block)
+    if k < n_train:
+        return TRAIN, k
+    return TEST, n_train
+
+
+def n_episodes(n_train: int, every: int, n_eval: int, n_test: int) -> int:
+    """Engine episodes of an agent: training, evaluation (``n_eval`` after every ``every``) and test."""
+    return n_train + (n_eval * (n_train // every) if every > 0 else 0) + n_test
+
+
+def engine_index(k: int, n_train: int, every: int, n_eval: int) -> int:
+    """The engine episode of training episode ``k`` (``k = n_train``: the first episode after training)."""
+    return k + (n_eval * (min(k, n_train) // every) if every > 0 else 0)
+
+
 @njit(cache=True)
 def run_agent(
-    ep_start, ep_stop, n_train, n_test, max_steps,
+    ep_start, ep_stop, n_train, n_test, every, n_eval, max_steps,
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
     learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
-    w, rng, ret, length, eps_out, stats_out,
+    w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1.
 
     ``stats_out[e]`` receives the environment's per-episode statistics
-    (e.g. ``success``, ``max_position``; none for CartPole).
+    (e.g. ``success``, ``max_position``; none for CartPole).  Evaluation
+    episodes draw from ``eval_rng``, so training is the same with or without
+    them; the test phase continues the agent's own stream.  ``visits`` counts
+    N(s, a) for the visit-count step size (a 1 × 1 dummy otherwise).
     """
     n_actions = w.shape[0]
     n_dense = w.shape[1] if learner_kind == LINEAR else 1
@@ -95,17 +137,22 @@ def run_agent(
     q_next = np.zeros(n_actions)
     n_stats = stats_out.shape[1]
     stats = np.zeros(n_stats)
-    for e in range(ep_start, min(ep_stop, n_train + n_test)):
-        training = e < n_train
-        epsilon = epsilon_at(eps_kind, eps_params, e) if training else 0.0
-        alpha = epsilon_at(alpha_kind, alpha_params, e)  # α follows its schedule too
-        env_reset(env_kind, env_params, state, obs, rng)
+    by_visits = alpha_kind == VISITS
+    for e in range(ep_start, min(ep_stop, ret.shape[0])):
+        phase, k = episode_slot(e, n_train, every, n_eval)
+        training = phase == TRAIN
+        stream = eval_rng if phase == EVAL else rng
+        epsilon = epsilon_at(eps_kind, eps_params, k) if training else 0.0
+        alpha = 0.0 if by_visits else epsilon_at(alpha_kind, alpha_params, k)  # α follows its schedule too
+        env_reset(env_kind, env_params, state, obs, stream)
         if n_stats > 0:
             env_stats_reset(env_kind, state, stats)
         s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
         _values(learner_kind, w, x, s, q)
-        a = choose(q, epsilon, training, rng)
+        a = choose(q, epsilon, training, stream)
         G = 0.0
+        G_discounted = 0.0
+        discount = 1.0
         t = 0
         while True:
             reward, terminated = env_step(env_kind, env_params, state, a, obs)
@@ -113,6 +160,8 @@ def run_agent(
                 env_stats_update(env_kind, env_params, state, terminated, stats)
             t += 1
             G += reward
+            G_discounted += discount * reward
+            discount *= gamma
             truncated = (not terminated) and t >= max_steps
             s_next = _featurize(feat_kind, obs, W, b, activation, low, high, count, x_next)
             _values(learner_kind, w, x_next, s_next, q_next)
@@ -123,6 +172,8 @@ def run_agent(
                 delta = td_error(reward, gamma, q[a], bootstrap_value(rule, q_next, a_next), terminated)
                 if not abs(delta) < np.inf:  # NaN or ±inf: the weights diverged
                     return e
+                if by_visits:
+                    alpha = visit_step_size(visits, a, s, alpha_params[0])
                 if learner_kind == TABULAR:
                     tabular_update(w, a, s, alpha, delta)
                 else:
@@ -135,9 +186,10 @@ def run_agent(
             q, q_next = q_next, q
             s = s_next
             if not (training and rule == SARSA):
-                a_next = choose(q, epsilon, training, rng)
+                a_next = choose(q, epsilon, training, stream)
             a = a_next
         ret[e] = G
+        disc_ret[e] = G_discounted
         length[e] = t
         eps_out[e] = epsilon
         stats_out[e, :] = stats
@@ -146,28 +198,31 @@ def run_agent(
 
 @njit(parallel=True, cache=True)
 def run_population(
-    ep_start, ep_stop, n_train, n_test, max_steps,
+    ep_start, ep_stop, n_train, n_test, every, n_eval, max_steps,
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
     learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
-    w, rng, ret, length, eps_out, stats_out, diverged_at, order,
+    w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
 
     ``prange`` hands each thread one contiguous block of iterations; ``order``
     (see :func:`interleaved_order`) maps iteration k to an agent so that every
     block holds a mix of configurations and the threads finish together.
+    ``n_total[i]`` is agent i's number of engine episodes (see :func:`n_episodes`).
     """
     for k in prange(order.shape[0]):
         i = order[k]
         if diverged_at[i] >= 0:
             continue
+        n = n_total[i]
         diverged_at[i] = run_agent(
-            ep_start, ep_stop, n_train[i], n_test[i], max_steps[i],
+            ep_start, ep_stop, n_train[i], n_test[i], every[i], n_eval[i], max_steps[i],
             env_kind, env_params[i], obs_dim,
             feat_kind, W[i], b[i], activation[i], low[i], high[i], count[i],
             learner_kind, rule[i], alpha_kind[i], alpha_params[i], gamma[i], eps_kind[i], eps_params[i],
-            w[i], rng[i], ret[i], length[i], eps_out[i], stats_out[i],
+            w[i], visits[i], rng[i], eval_rng[i], ret[i, :n], disc_ret[i, :n], length[i, :n], eps_out[i, :n],
+            stats_out[i, :n],
         )  # fmt: skip
 
 

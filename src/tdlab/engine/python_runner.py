@@ -15,10 +15,11 @@ import numpy as np
 
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
-from tdlab.engine.random import env_seed
+from tdlab.engine.kernel import EVAL, TRAIN, episode_slot
+from tdlab.engine.random import STREAM_EVAL_ENV_SEED, env_seed
 from tdlab.envs.compiled import COMPILED_ENVS, env_stats_reset, env_stats_update
 from tdlab.envs.user_modules import import_env_modules
-from tdlab.exploration.schedules import encode, epsilon_at
+from tdlab.exploration.schedules import VISITS, encode, epsilon_at
 from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
 from tdlab.features import bins, random_units
 from tdlab.features.discrete import discrete_index
@@ -94,46 +95,60 @@ def _values(linear: bool, w, x, s, q) -> None:
 
 
 def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress | None = None) -> None:
-    """Train then test one agent on its Gymnasium environment; fill ``log`` row ``row``."""
+    """Train (with evaluation episodes, if any) then test one agent on its Gymnasium env; fill ``log`` row ``row``.
+
+    Evaluation episodes run on a second instance of the environment with a seed
+    of their own, so the training episodes are the same with or without them.
+    """
     study = agent.study
     env = make_env(study)
+    eval_env = make_env(study) if study.evaluation is not None else None
     featurize = Featurizer(agent, env.observation_space)
     linear = study.learner.kind == "linear"
     rule = td.RULE_CODE[study.learner.rule]
     gamma = study.learner.gamma
     alpha_kind, alpha_params = encode(study.learner.alpha, study.episodes)
+    by_visits = alpha_kind == VISITS
     eps_kind, eps_params = encode(study.exploration.epsilon, study.episodes)
+    every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
     w, rng = agent.w, agent.rng
     n_dense = w.shape[1] if linear else 1
     x, x_next = np.zeros(n_dense), np.zeros(n_dense)
     q, q_next = np.zeros(agent.n_actions), np.zeros(agent.n_actions)
-    seed: int | None = env_seed(study.seed, agent.seed_index)
+    seeds: dict[str, int | None] = {"main": env_seed(study.seed, agent.seed_index),
+                                    "eval": env_seed(study.seed, agent.seed_index, STREAM_EVAL_ENV_SEED)}
     # tdlab's own kernels know their per-episode statistics; read them off the env's state.
     compiled = COMPILED_ENVS.get(study.env.id)
     stat_names = compiled.stats if compiled else ()
     stats = np.zeros(len(stat_names))
     stat_params = _params_of(env, compiled, study) if stat_names else None
     try:
-        for e in range(study.episodes + study.test_episodes):
-            agent.take_snapshots(e)
-            training = e < study.episodes
-            epsilon = float(epsilon_at(eps_kind, eps_params, e)) if training else 0.0
-            alpha = float(epsilon_at(alpha_kind, alpha_params, e))
-            obs, _ = env.reset(seed=seed)
-            seed = None
+        for e in range(agent.n_episodes):
+            phase, k = episode_slot(e, study.episodes, every, n_eval)
+            if phase == TRAIN:
+                agent.take_snapshots(k)
+            training = phase == TRAIN
+            epsilon = float(epsilon_at(eps_kind, eps_params, k)) if training else 0.0
+            alpha = 0.0 if by_visits else float(epsilon_at(alpha_kind, alpha_params, k))
+            stream = "eval" if phase == EVAL else "main"
+            this_env = eval_env if phase == EVAL else env
+            obs, _ = this_env.reset(seed=seeds[stream])
+            seeds[stream] = None
             if stat_names:
-                env_stats_reset(compiled.kind, _state_of(env), stats)
+                env_stats_reset(compiled.kind, _state_of(this_env), stats)
             s = featurize(obs, x)
             _values(linear, w, x, s, q)
             a = td.choose(q, epsilon, training, rng)
-            G, t = 0.0, 0
+            G, G_discounted, discount, t = 0.0, 0.0, 1.0, 0
             while True:
-                obs, reward, terminated, truncated, _ = env.step(a)
+                obs, reward, terminated, truncated, _ = this_env.step(a)
                 reward = float(reward)
                 if stat_names:
-                    env_stats_update(compiled.kind, stat_params, _state_of(env), terminated, stats)
+                    env_stats_update(compiled.kind, stat_params, _state_of(this_env), terminated, stats)
                 t += 1
                 G += reward
+                G_discounted += discount * reward
+                discount *= gamma
                 s_next = featurize(obs, x_next)
                 _values(linear, w, x_next, s_next, q_next)
                 a_next = 0
@@ -144,6 +159,8 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                     if not np.isfinite(delta):
                         log.diverged_at[row] = e
                         return
+                    if by_visits:
+                        alpha = td.visit_step_size(agent.visits, a, s, alpha_params[0])
                     if linear:
                         td.linear_update(w, a, x, alpha, delta)
                         q_next[a] = td.linear_value(w, a, x_next)
@@ -159,6 +176,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                     a_next = td.choose(q, epsilon, training, rng)
                 a = a_next
             log.returns[row, e] = G
+            log.discounted[row, e] = G_discounted
             log.lengths[row, e] = t
             log.epsilons[row, e] = epsilon
             for j, name in enumerate(stat_names):
@@ -166,6 +184,8 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
             log.steps += t
             if progress is not None:
                 progress(1, t)
-        agent.take_snapshots(study.episodes + study.test_episodes)
+        agent.take_snapshots(study.episodes)
     finally:
         env.close()
+        if eval_env is not None:
+            eval_env.close()

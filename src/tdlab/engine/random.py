@@ -20,6 +20,8 @@ from numba import njit
 STREAM_INIT = 0  # parameter initialisation (random features, random Q0)
 STREAM_KERNEL = 1  # draws made while acting (env resets, exploration, ties)
 STREAM_ENV_SEED = 2  # the seed handed to a Gymnasium env on the python path
+STREAM_EVAL = 3  # draws of the greedy evaluation episodes during training (their start states)
+STREAM_EVAL_ENV_SEED = 4  # the seed of the python path's evaluation env
 
 
 def agent_seed_sequence(root_seed: int, seed_index: int) -> np.random.SeedSequence:
@@ -38,17 +40,17 @@ def init_generator(root_seed: int, seed_index: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(child_sequence(root_seed, seed_index, STREAM_INIT)))
 
 
-def kernel_state(root_seed: int, seed_index: int) -> np.ndarray:
-    """The 4-word xoshiro256** state of an agent's acting stream (never all zero)."""
-    state = child_sequence(root_seed, seed_index, STREAM_KERNEL).generate_state(4, np.uint64)
+def kernel_state(root_seed: int, seed_index: int, stream: int = STREAM_KERNEL) -> np.ndarray:
+    """The 4-word xoshiro256** state of an agent's acting stream, or of ``stream`` (never all zero)."""
+    state = child_sequence(root_seed, seed_index, stream).generate_state(4, np.uint64)
     if not state.any():  # pragma: no cover - probability 2**-256
         state[0] = np.uint64(1)
     return state
 
 
-def env_seed(root_seed: int, seed_index: int) -> int:
+def env_seed(root_seed: int, seed_index: int, stream: int = STREAM_ENV_SEED) -> int:
     """A 32-bit seed for a Gymnasium environment's first reset (python path)."""
-    return int(child_sequence(root_seed, seed_index, STREAM_ENV_SEED).generate_state(1, np.uint32)[0])
+    return int(child_sequence(root_seed, seed_index, stream).generate_state(1, np.uint32)[0])
 
 
 @njit(cache=True, inline="always")

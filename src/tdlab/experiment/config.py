@@ -14,6 +14,7 @@ A study has these top-level keys (they are the user interface; keep the names):
 | seeds          | agents (seeds) per configuration                                 |
 | seed           | the root seed every agent's random stream derives from           |
 | test_episodes  | greedy (ε = 0) episodes after training, without learning         |
+| evaluation     | ``every``, ``episodes``: greedy episodes during training         |
 | grid           | dotted key → list of values; the cross product are configurations |
 | cases          | a list of configurations (dotted key → value, optional ``label``), crossed with ``grid`` |
 | snapshots      | moments (episode indices, ``half``, ``end``) to store every agent's Q-table |
@@ -76,6 +77,13 @@ class DecreasingStepSize(Strict):
     kind: Literal["decreasing"]
     value: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
     n: Annotated[int, Field(ge=2)] | None = None
+
+
+class VisitCountStepSize(Strict):
+    """α = 1 / N(s, a)^ω, N(s, a) the updates of that pair so far (tabular learners; ω in (0.5, 1] converges)."""
+
+    kind: Literal["visits"]
+    power: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
 
 
 Schedule = Annotated[Union[ConstantSchedule, ExponentialSchedule, GlieSchedule, DecreasingSchedule],
@@ -194,7 +202,8 @@ class Learner(Strict):
 
     kind: Literal["linear", "tabular"]
     rule: Literal["q_learning", "sarsa"] = "q_learning"
-    alpha: Union[Annotated[float, Field(gt=0.0, allow_inf_nan=False)], DecreasingStepSize]
+    alpha: Union[Annotated[float, Field(gt=0.0, allow_inf_nan=False)],
+                 Annotated[Union[DecreasingStepSize, VisitCountStepSize], Field(discriminator="kind")]]
     gamma: Probability
     q_init: Union[Annotated[float, Field(allow_inf_nan=False)], UniformInit] = 0.0
 
@@ -222,6 +231,19 @@ class PlotHints(Strict):
     window: Annotated[int, Field(ge=1)] = 100  # episodes per window of the windowed-return figure
 
 
+class Evaluation(Strict):
+    """Greedy episodes during training, as Stable-Baselines3's ``EvalCallback`` runs them.
+
+    After every ``every`` training episodes the agent runs ``episodes`` greedy
+    episodes (ε = 0, ties to the lowest index, no learning).  They draw their
+    start states from a stream of their own, so training is identical with or
+    without evaluation.
+    """
+
+    every: Annotated[int, Field(ge=1)]
+    episodes: Annotated[int, Field(ge=1)] = 10
+
+
 class Study(Strict):
     """One configuration of a study after its grid and cases are expanded (or the study itself)."""
 
@@ -235,6 +257,7 @@ class Study(Strict):
     seeds: Annotated[int, Field(ge=1)] = 10
     seed: Annotated[int, Field(ge=0)] = 0
     test_episodes: Annotated[int, Field(ge=0)] = 0
+    evaluation: Evaluation | None = None
     grid: dict[str, list[Any]] = {}
     cases: list[dict[str, Any]] = []
     snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
@@ -251,6 +274,13 @@ class Study(Strict):
             if (str(moment), episode) not in moments:
                 moments.append((str(moment), int(episode)))
         return moments
+
+    @model_validator(mode="after")
+    def _evaluation_within_training(self):
+        if self.evaluation is not None and self.evaluation.every > self.episodes:
+            raise ValueError(f"evaluation.every: {self.evaluation.every} is more than the {self.episodes} training "
+                             "episodes, so no evaluation would run")
+        return self
 
     @model_validator(mode="after")
     def _snapshots_in_range(self):
@@ -296,6 +326,9 @@ class Study(Strict):
             raise ValueError(f"learner.kind: linear needs dense features (features.kind random_units), got {kind!r}")
         if self.learner.kind == "tabular" and kind == "random_units":
             raise ValueError("learner.kind: tabular needs a table index (features.kind bins or discrete), got 'random_units'")
+        if self.learner.kind == "linear" and isinstance(self.learner.alpha, VisitCountStepSize):
+            raise ValueError("learner.alpha: the visit-count step size counts table entries N(s, a), so it needs "
+                             "learner.kind: tabular")
         if self.learner.kind == "linear" and (not isinstance(self.learner.q_init, float) or self.learner.q_init != 0.0):
             raise ValueError(
                 f"learner.q_init: the linear learner starts from w = 0, so q_init must be 0 (got {self.learner.q_init})"

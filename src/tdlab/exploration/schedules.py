@@ -6,6 +6,7 @@
 | exponential   | max(min, init · factor^k)           |
 | glie          | b / (b + k)  (GLIE: ε_k → 0, Σ ε_k = ∞) |
 | decreasing    | value · (1 − 1/N)^k  (N: ``n``, default the training episodes) |
+| visits (α)    | 1 / N(s, a)^ω, per update (tabular learners)  |
 
 The same schedules drive the step size α (``learner.alpha`` may be a number or
 ``{kind: decreasing, …}``).  A schedule travels into compiled code as
@@ -22,6 +23,7 @@ CONSTANT = 0
 EXPONENTIAL = 1
 GLIE = 2
 DECREASING = 3
+VISITS = 4  # α only: 1 / N(s, a)^ω, computed per update from the visit counts (learners.td.visit_step_size)
 N_PARAMS = 3
 
 
@@ -49,6 +51,9 @@ def encode(schedule, n_train: int = 1) -> tuple[int, np.ndarray]:
     if schedule.kind == "decreasing":
         params[0], params[1] = schedule.value, float(schedule.n or n_train)
         return DECREASING, params
+    if schedule.kind == "visits":
+        params[0] = schedule.power
+        return VISITS, params
     if schedule.kind == "exponential":
         params[:] = (schedule.init, schedule.factor, schedule.min)
         return EXPONENTIAL, params

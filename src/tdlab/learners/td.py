@@ -77,6 +77,19 @@ def tabular_update(w, action, state_index, alpha, delta):
 
 
 @njit(cache=True)
+def visit_step_size(visits, action, state_index, power):
+    """Count the visit of (s, a) and return its step size ``α = 1 / N(s, a)^ω``.
+
+    With ω = 1 the estimate is the sample mean of its targets; any ω in
+    (0.5, 1] meets the stochastic-approximation conditions Σ α = ∞,
+    Σ α² < ∞ (S&B eq. 2.7) for every state-action pair visited infinitely often.
+    """
+    n = visits[action, state_index] + 1.0
+    visits[action, state_index] = n
+    return n ** -power
+
+
+@njit(cache=True)
 def greedy_first(q):
     """The greedy action of a trained agent: ``argmax_a q(a)``, the lowest index among equal values.
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import facet_keys, plt, save, short
+from tdlab.plots.style import BAND, caption, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
@@ -57,6 +57,8 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     fig, axes = plt.subplots(len(row_values), len(col_values), squeeze=False, sharex=True, sharey=True,
                              figsize=(4.2 * len(col_values) + 1.5, 3.0 * len(row_values) + 0.6))
     train = episodes[episodes["phase"] == "train"]
+    evals = episodes[episodes["phase"] == "eval"]
+    has_eval = len(evals) > 0 and "trained_episodes" in episodes.columns
     configs = agents.drop_duplicates("config")
     hue_values = list(dict.fromkeys(tuple(r) for r in configs[hue_keys].itertuples(index=False))) if hue_keys else [()]
     colours = plt.get_cmap("viridis" if len(hue_values) > 6 else "tab10")
@@ -86,6 +88,16 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                 x, mean, low, high = curve(table)
                 ax.plot(x, mean, color=colour, lw=1.4, label=name)
                 ax.fill_between(x, low, high, color=colour, alpha=0.2, lw=0)
+                if has_eval:
+                    greedy = evals[evals["agent"].isin(healthy["agent"])]
+                    if len(greedy):
+                        per_seed = greedy.pivot_table(index="agent", columns="trained_episodes", values="return",
+                                                      aggfunc="mean")
+                        g_low, g_high = bootstrap_ci(per_seed.to_numpy())
+                        g_x = per_seed.columns.to_numpy()
+                        ax.plot(g_x, per_seed.mean(axis=0).to_numpy(), color=colour, lw=1.2, ls="--", marker="o",
+                                ms=3, label=f"{name} (greedy)")
+                        ax.fill_between(g_x, g_low, g_high, color=colour, alpha=0.12, lw=0)
             heading = [f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k]
             ax.set_title(", ".join(heading), fontsize=9)
             ax.grid(alpha=0.3)
@@ -95,9 +107,14 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                 ax.set_ylabel("return")
             ax.legend(fontsize=7, loc="best")
     n_seeds = agents.groupby("config").size().max()
-    fig.suptitle(f"{title} — mean return over {n_seeds} seeds, 95% bootstrap band "
-                 f"(rolling mean over {smoothing_window(int(train['episode'].max()) + 1)} episodes)", fontsize=10)
+    window = smoothing_window(int(train["episode"].max()) + 1) if len(train) else 1
+    fig.suptitle(f"{title} — return per training episode, mean over {n_seeds} seeds", fontsize=10)
     fig.tight_layout()
+    greedy_words = (" Dashed lines with dots: the greedy policy (ε = 0, no learning), mean of the evaluation "
+                    "episodes run after that many training episodes." if has_eval else "")
+    caption(fig, f"Solid lines: the ε-greedy behaviour policy's return while it learns, smoothed by a rolling mean "
+                 f"over {window} episodes per seed, then averaged over seeds; {BAND}.{greedy_words} "
+                 "Diverged seeds are left out and counted in the legend.")
     return save(fig, path)
 
 
@@ -123,4 +140,8 @@ def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Pa
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
+    caption(fig, "Circles: each seed's mean return over its last 10% of training episodes (ε-greedy behaviour), "
+                 "then the mean over seeds; squares: the greedy test phase (ε = 0, no learning), mean over its "
+                 "episodes and seeds. Bars: 95% bootstrap CI of the mean over seeds. Diverged seeds are left out "
+                 "and counted.")
     return save(fig, path)

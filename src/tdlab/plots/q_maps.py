@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from tdlab.envs.labels import action_names, observation_labels
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import caption, plt, save
 from tdlab.plots.value_heatmaps import slug
 
 POLICY_COLOURS = ["#4c72b0", "#dddddd", "#c44e52", "#55a868", "#8172b2", "#ccb974"]
@@ -84,5 +84,8 @@ def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
             row[0].set_ylabel(labels[1])
         fig.suptitle(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: greedy cells",
                      fontsize=10)
+        caption(fig, "Q(s, a) of each action over the 2-D binned state before and after training, averaged over "
+                     "seeds; a dot marks the cells where that action is greedy for the averaged table (ties to the "
+                     "lowest action); the last column maps the greedy action.")
         written.append(save(fig, folder / f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"))
     return written

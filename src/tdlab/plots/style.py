@@ -12,6 +12,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 DPI = 120
 
 
+#: What every band of tdlab's figures is: said in each figure's caption.
+BAND = "bands: 95% bootstrap CI of the mean over seeds (not the spread of the seeds)"
+
+
+def caption(fig, text: str) -> None:
+    """A caption under the figure that says what it shows (seeds, band, smoothing, which policy)."""
+    fig.text(0.01, -0.01, text, ha="left", va="top", fontsize=7.5, wrap=True, color="0.25")
+
+
 def save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI, bbox_inches="tight")

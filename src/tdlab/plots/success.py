@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import BAND, caption, plt, save
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300
@@ -45,6 +45,8 @@ def plot_cumulative_successes(episodes: pd.DataFrame, agents: pd.DataFrame, path
     ax.legend(fontsize=7, loc="upper left")
     n_seeds = int(agents.groupby("config").size().max())
     ax.set_title(f"{title} — cumulative successes, mean over {n_seeds} seeds, 95% bootstrap band", fontsize=10)
+    caption(fig, f"Arrivals at the target counted over the training episodes (ε-greedy behaviour) of each seed, "
+                 f"then averaged over seeds; {BAND}.")
     return save(fig, path)
 
 
@@ -65,4 +67,6 @@ def plot_test_success(summary: pd.DataFrame, path: Path, title: str = "") -> Pat
     ax.set_ylabel("test-phase success rate (greedy)")
     ax.grid(alpha=0.3, axis="y")
     ax.set_title(f"{title} — success rate in the test phase (95% CI over seeds)", fontsize=10)
+    caption(fig, "Share of the greedy test episodes (ε = 0, ties to the lowest action, no learning) that reached "
+                 "the target, per seed, then the mean over seeds; bars: 95% bootstrap CI of that mean.")
     return save(fig, path)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tdlab.envs.labels import observation_labels
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import caption, plt, save
 
 
 def value_map(Q: np.ndarray, bins: list[int], keep: tuple[int, int]) -> np.ndarray:
@@ -77,5 +77,8 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
         averaged = ", ".join(labels[d].split(" (")[0] for d in range(len(bins)) if d not in keep)
         fig.suptitle(f"{configuration.label} — mean over {len(members)} seeds"
                      + (f", averaged over {averaged}" if averaged else ""), fontsize=10)
+        caption(fig, "The state value V(s) = max_a Q(s, a) of each cell of the binned state, from the Q-table stored "
+                     "before that training episode ('end': after the last), averaged over the other dimensions' bins "
+                     "and over seeds; one colour scale for all panels.")
         written.append(save(fig, folder / f"value_heatmaps_{configuration.index:02d}_{slug(configuration.label)}.png"))
     return written

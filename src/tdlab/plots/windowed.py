@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.plots.learning_curves import curve
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import BAND, caption, plt, save
 
 DEFAULT_WINDOW = 100
 
@@ -67,6 +67,9 @@ def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pa
             ax.set_ylabel("return")
     fig.suptitle(f"{title} — return per window of {window} episodes (all seeds pooled)", fontsize=10)
     fig.tight_layout()
+    caption(fig, f"Training episodes (ε-greedy behaviour policy) in consecutive windows of {window}: the line is "
+                 "the average return of the window over every seed's episodes, the shaded band and dotted lines "
+                 "its minimum and maximum (the spread of single episodes, not a confidence interval).")
     return save(fig, path)
 
 
@@ -91,4 +94,7 @@ def plot_max_position(episodes: pd.DataFrame, agents: pd.DataFrame, goals: dict[
         ax.set_ylabel("max position")
     fig.suptitle(f"{title} — furthest position per episode (95% bootstrap band)", fontsize=10)
     fig.tight_layout()
+    caption(fig, f"The furthest position the car reached in each training episode (ε-greedy behaviour), smoothed "
+                 f"per seed by a rolling mean over ~2% of the episodes, then averaged over seeds; {BAND}. Dashed: "
+                 "the goal. The panel title gives the share of training episodes that reached it.")
     return save(fig, path)

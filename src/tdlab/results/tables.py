@@ -74,22 +74,57 @@ def agents_table(agents: list[Agent], configurations: list[Configuration], log: 
     return table
 
 
+PHASES = ["train", "eval", "test"]
+
+
+def episode_layout(study) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per engine episode of an agent: its phase (0 train, 1 eval, 2 test), its ``episode`` number within
+    that phase, and the training episodes done before it."""
+    from tdlab.engine.kernel import TEST, episode_slot
+
+    every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
+    slots = [episode_slot(e, study.episodes, every, n_eval) for e in range(_n_episodes(study))]
+    phase = np.array([p for p, _ in slots], dtype=np.int64)
+    trained = np.array([k for _, k in slots], dtype=np.int64)
+    number = np.zeros(phase.size, dtype=np.int64)
+    for code in (0, 1, TEST):
+        mine = phase == code
+        number[mine] = np.arange(mine.sum())
+    return phase, number, trained
+
+
+def _n_episodes(study) -> int:
+    from tdlab.engine.kernel import n_episodes
+
+    every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
+    return n_episodes(study.episodes, every, n_eval, study.test_episodes)
+
+
 def episodes_table(agents: list[Agent], configurations: list[Configuration], log: EpisodeLog) -> pd.DataFrame:
     columns, with_case = _key_columns(configurations)
+    with_eval = any(c.study.evaluation is not None for c in configurations)
+    layouts: dict[int, tuple] = {}
     frames = []
     for agent in agents:
-        n_train, n_test = agent.study.episodes, agent.study.test_episodes
-        ran = np.isfinite(log.returns[agent.index, : n_train + n_test])
+        config = agent.configuration.index
+        if config not in layouts:
+            layouts[config] = episode_layout(agent.study)
+        phase, number, trained = layouts[config]
+        ran = np.isfinite(log.returns[agent.index, : phase.size])
         index = np.flatnonzero(ran)
         frame = pd.DataFrame({
             "agent": np.full(index.size, agent.index, dtype=np.int64),
             "seed": np.full(index.size, agent.seed_index, dtype=np.int64),
-            "phase": pd.Categorical(np.where(index < n_train, "train", "test"), categories=["train", "test"]),
-            "episode": np.where(index < n_train, index, index - n_train).astype(np.int64),
+            "phase": pd.Categorical.from_codes(phase[index], categories=PHASES) if with_eval
+            else pd.Categorical(np.where(phase[index] == 0, "train", "test"), categories=["train", "test"]),
+            "episode": number[index],
             "return": log.returns[agent.index, index],
+            "discounted_return": log.discounted[agent.index, index],
             "length": log.lengths[agent.index, index],
             "epsilon": log.epsilons[agent.index, index],
         })  # fmt: skip
+        if with_eval:
+            frame["trained_episodes"] = trained[index]
         for name, values in log.stats.items():
             column = values[agent.index, index]
             frame[name] = column > 0.5 if name == "success" else column
@@ -99,7 +134,7 @@ def episodes_table(agents: list[Agent], configurations: list[Configuration], log
                 frame[column] = value
         frames.append(frame)
     table = pd.concat(frames, ignore_index=True)
-    order = ["agent", "config", "seed", "phase", "episode", "return", "length", "epsilon"]
+    order = ["agent", "config", "seed", "phase", "episode", "return", "discounted_return", "length", "epsilon"]
     order += [c for c in table.columns if c not in order]
     return table[order]
 
