@@ -91,6 +91,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "simulation_seconds": round(simulation_seconds, 6),
         "agent_steps_per_second": round(log.steps / simulation_seconds, 1) if simulation_seconds > 0 else None,
         "notices": list(prepared.notices),
+        "learner_truncation": sorted({c.study.learner.truncation for c in prepared.configurations}),
         "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }
     return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned,

@@ -95,7 +95,7 @@ def build_agents(configurations: list[Configuration], engine: Engine = "auto") -
         on_kernel = uses_compiled(study, engine)
         if on_kernel:
             spec = COMPILED_ENVS[study.env.id]
-            spec.params(study.env.id, study.env.kwargs)  # refuse unknown keyword arguments now
+            spec.params(study.env.id, study.env_kwargs())  # refuse unknown keyword arguments now
             n_discrete = spec.n_discrete(study.env.kwargs) if spec.n_discrete else None
             obs_dim, n_actions = spec.observation_dim(study.env.kwargs), spec.n_actions
         else:

@@ -41,7 +41,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     n_eval = np.array([s.evaluation.episodes if s.evaluation else 0 for s in studies], dtype=np.int64)
     n_total = np.array([a.n_episodes for a in agents], dtype=np.int64)
     max_steps = np.array([s.env.max_episode_steps or env.default_max_episode_steps for s in studies], dtype=np.int64)
-    env_params = _stack([env.params(s.env.id, s.env.kwargs) for s in studies])
+    env_params = _stack([env.params(s.env.id, s.env_kwargs()) for s in studies])
     obs_dim = agents[0].obs_dim
 
     features = first.features
@@ -70,6 +70,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     alpha_kind = np.array([k for k, _ in alphas], dtype=np.int64)
     alpha_params = _stack([p for _, p in alphas])
     gamma = np.array([s.learner.gamma for s in studies])
+    truncation_ends = np.array([s.learner.truncation == "terminal" for s in studies], dtype=np.int64)
     encoded = [schedules.encode(s.exploration.epsilon, s.episodes) for s in studies]
     eps_kind = np.array([k for k, _ in encoded], dtype=np.int64)
     eps_params = _stack([p for _, p in encoded])
@@ -100,7 +101,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         0, 0, n_train, n_test, every, n_eval, max_steps,
         env.kind, env_params, obs_dim,
         feat_kind, unit_W, unit_b, activation, low, high, count,
-        learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
+        learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
         w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
     )  # fmt: skip
     log.compile_seconds += time.perf_counter() - started
@@ -115,7 +116,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
             start, stop, n_train, n_test, every, n_eval, max_steps,
             env.kind, env_params, obs_dim,
             feat_kind, unit_W, unit_b, activation, low, high, count,
-            learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
+            learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
             w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
         )  # fmt: skip
         if progress is not None:

@@ -116,7 +116,7 @@ def run_agent(
     ep_start, ep_stop, n_train, n_test, every, n_eval, max_steps,
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
-    learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
+    learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
     w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1.
@@ -169,7 +169,8 @@ def run_agent(
             if training:
                 if rule == SARSA and not terminated:
                     a_next = epsilon_greedy(q_next, epsilon, rng)
-                delta = td_error(reward, gamma, q[a], bootstrap_value(rule, q_next, a_next), terminated)
+                ends = terminated or (truncated and truncation_ends)  # learner.truncation: terminal
+                delta = td_error(reward, gamma, q[a], bootstrap_value(rule, q_next, a_next), ends)
                 if not abs(delta) < np.inf:  # NaN or ±inf: the weights diverged
                     return e
                 if by_visits:
@@ -201,7 +202,7 @@ def run_population(
     ep_start, ep_stop, n_train, n_test, every, n_eval, max_steps,
     env_kind, env_params, obs_dim,
     feat_kind, W, b, activation, low, high, count,
-    learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
+    learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
     w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
@@ -221,7 +222,7 @@ def run_population(
             env_kind, env_params[i], obs_dim,
             feat_kind, W[i], b[i], activation[i], low[i], high[i], count[i],
             learner_kind, rule[i], alpha_kind[i], alpha_params[i], gamma[i], eps_kind[i], eps_params[i],
-            w[i], visits[i], rng[i], eval_rng[i], ret[i, :n], disc_ret[i, :n], length[i, :n], eps_out[i, :n],
+            truncation_ends[i] != 0, w[i], visits[i], rng[i], eval_rng[i], ret[i, :n], disc_ret[i, :n], length[i, :n], eps_out[i, :n],
             stats_out[i, :n],
         )  # fmt: skip
 

@@ -35,7 +35,7 @@ def make_env(study, render_mode: str | None = None) -> gym.Env:
     resets (tested), plus the reward variant.
     """
     import_env_modules(study.env)
-    env_id, kwargs = study.env.id, dict(study.env.kwargs)
+    env_id, kwargs = study.env.id, study.env_kwargs()
     cap = study.env.max_episode_steps
     if env_id == "MountainCar-v0" and "reward" in kwargs:
         env_id = "tdlab/MountainCarHills-v0"
@@ -84,7 +84,7 @@ def _state_of(env: gym.Env) -> np.ndarray:
 def _params_of(env: gym.Env, compiled, study) -> np.ndarray:
     """The kernel parameters of a tdlab env (its own), or built from the study's keyword arguments."""
     params = getattr(env.unwrapped, "params", None)
-    return params if params is not None else compiled.params(study.env.id, study.env.kwargs)
+    return params if params is not None else compiled.params(study.env.id, study.env_kwargs())
 
 
 def _values(linear: bool, w, x, s, q) -> None:
@@ -107,6 +107,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     linear = study.learner.kind == "linear"
     rule = td.RULE_CODE[study.learner.rule]
     gamma = study.learner.gamma
+    truncation_ends = study.learner.truncation == "terminal"
     alpha_kind, alpha_params = encode(study.learner.alpha, study.episodes)
     by_visits = alpha_kind == VISITS
     eps_kind, eps_params = encode(study.exploration.epsilon, study.episodes)
@@ -155,7 +156,8 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                 if training:
                     if rule == td.SARSA and not terminated:
                         a_next = td.epsilon_greedy(q_next, epsilon, rng)
-                    delta = td.td_error(reward, gamma, q[a], td.bootstrap_value(rule, q_next, a_next), terminated)
+                    ends = terminated or (truncated and truncation_ends)  # learner.truncation: terminal
+                    delta = td.td_error(reward, gamma, q[a], td.bootstrap_value(rule, q_next, a_next), ends)
                     if not np.isfinite(delta):
                         log.diverged_at[row] = e
                         return

@@ -76,12 +76,13 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
     "MountainCar-v0": CompiledEnv(
         kind=MOUNTAIN_CAR, obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
         default_max_episode_steps=200, make_params=mountain_car.make_v0_params,
-        kwargs=("goal_velocity", "reward"), stats=mountain_car.STATS,
+        kwargs=("goal_velocity", "reward", "potential_scale", "potential_gamma"), stats=mountain_car.STATS,
     ),
     "tdlab/MountainCarHills-v0": CompiledEnv(
         kind=MOUNTAIN_CAR, obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
         default_max_episode_steps=500, make_params=mountain_car.make_hills_params,
-        kwargs=("terrain", "min_position", "max_position", "max_speed", "goal_position", "goal_velocity", "reward"),
+        kwargs=("terrain", "min_position", "max_position", "max_speed", "goal_position", "goal_velocity", "reward",
+                "potential_scale", "potential_gamma"),
         stats=mountain_car.STATS,
     ),
     "tdlab/CollisionAvoidance-v0": CompiledEnv(

@@ -28,6 +28,21 @@ Rewards (``reward``):
 | gymnasium   | −1                           | −1 (Gymnasium's own)  |
 | default     | −1                           | 0                     |
 | shaped      | position + 0.5               | position + 0.5 + 1    |
+| potential   | −1 + F                       | 0 + F                 |
+
+``potential`` is the ``default`` reward plus potential-based shaping (Ng,
+Harada & Russell, 1999): ``F = γ·Φ(s′) − Φ(s)``, with ``Φ = 0`` at a terminal
+state, for the car's mechanical energy scaled to the goal's height::
+
+    E(x, v) = v²/2 + U(x),   U(x) = GRAVITY · h(x) / 1.35
+    Φ(x, v) = potential_scale · (E(x, v) − U_min) / (U(goal) − U_min)
+
+``U`` is the potential energy of the law of motion below (``dv = −dU/dx`` per
+unit of ``dx = v``), so with the engine idle ``E`` is nearly conserved; ``U_min``
+is the lowest ``U`` on the track.  ``Φ`` is 0 at rest at the lowest point and
+``potential_scale`` at rest on the goal.  Shaping of this form leaves the
+optimal policies unchanged for the discount γ it uses (``potential_gamma``;
+tdlab fills in the learner's γ).
 
 ``MountainCar-v0`` without ``reward`` is Gymnasium's; the hills environment
 defaults to ``default``.  Start: position uniform in [−0.6, −0.4], velocity 0.
@@ -57,18 +72,22 @@ OBS_DIM = 2
 N_ACTIONS = 3
 ACTION_NAMES = ("left", "none", "right")
 
-REWARDS = {"gymnasium": 0, "default": 1, "shaped": 2}
+REWARDS = {"gymnasium": 0, "default": 1, "shaped": 2, "potential": 3}
 
 P_MIN_POSITION, P_MAX_POSITION, P_MAX_SPEED, P_GOAL_POSITION, P_GOAL_VELOCITY, P_REWARD = range(6)
 P_TERRAIN = 6
-N_PARAMS = P_TERRAIN + terrains.TERRAIN_PARAMS
+#: Potential-based shaping: scale, γ, U_min, U(goal) − U_min.
+P_POTENTIAL = P_TERRAIN + terrains.TERRAIN_PARAMS
+N_PARAMS = P_POTENTIAL + 4
+POTENTIAL_SCALE = 10.0  # Φ at rest on the goal, in units of the per-step reward
 
 #: Per-episode statistics the kernel records (columns of the episodes table).
 STATS = ("success", "max_position")
 
 
 def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6, max_speed=0.07,
-                goal_position=0.5, goal_velocity=0.0, reward="gymnasium") -> np.ndarray:
+                goal_position=0.5, goal_velocity=0.0, reward="gymnasium", potential_scale=POTENTIAL_SCALE,
+                potential_gamma=1.0) -> np.ndarray:
     """The kernel's parameter vector; bad values raise a UserError naming them."""
     from tdlab.errors import UserError
 
@@ -91,13 +110,41 @@ def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6,
         raise UserError(f"env.reward: unknown reward variant {reward!r} (choose from {', '.join(REWARDS)})")
     params = np.zeros(N_PARAMS)
     params[:P_TERRAIN] = (min_position, max_position, max_speed, goal_position, goal_velocity, REWARDS[reward])
-    params[P_TERRAIN:] = terrains.terrain_params(kind, hills)
+    params[P_TERRAIN:P_POTENTIAL] = terrains.terrain_params(kind, hills)
+    for name, value in (("potential_scale", potential_scale), ("potential_gamma", potential_gamma)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise UserError(f"env.{name}: needs a finite number (got {value!r})")
+    if not 0.0 <= potential_gamma <= 1.0:
+        raise UserError(f"env.potential_gamma: a discount in [0, 1] (got {potential_gamma})")
+    block = params[P_TERRAIN:P_POTENTIAL]
+    track = np.linspace(min_position, max_position, 20001)
+    u_min = min(potential_energy(block, x) for x in track)
+    u_range = potential_energy(block, goal_position) - u_min
+    if reward == "potential" and not u_range > 0:
+        raise UserError("env.reward: potential shaping needs the goal above the track's lowest point")
+    params[P_POTENTIAL:] = (potential_scale, potential_gamma, u_min, u_range if u_range > 0 else 1.0)
     return params
 
 
-def make_v0_params(goal_velocity=0.0, reward="gymnasium") -> np.ndarray:
+@njit(cache=True)
+def potential_energy(block, x):
+    """U(x) = GRAVITY · h(x) / 1.35: the law of motion's potential energy per unit mass."""
+    return GRAVITY * terrains.height(block, x) / terrains.SLOPE_SCALE
+
+
+@njit(cache=True)
+def potential(params, position, velocity):
+    """Φ(x, v) = scale · (v²/2 + U(x) − U_min) / (U(goal) − U_min)."""
+    p = P_POTENTIAL
+    energy = 0.5 * velocity * velocity + potential_energy(params[P_TERRAIN:P_POTENTIAL], position)
+    return params[p] * (energy - params[p + 2]) / params[p + 3]
+
+
+def make_v0_params(goal_velocity=0.0, reward="gymnasium", potential_scale=POTENTIAL_SCALE,
+                   potential_gamma=1.0) -> np.ndarray:
     """``MountainCar-v0``: the standard terrain and bounds."""
-    return make_params(goal_velocity=goal_velocity, reward=reward)
+    return make_params(goal_velocity=goal_velocity, reward=reward, potential_scale=potential_scale,
+                       potential_gamma=potential_gamma)
 
 
 def hills_defaults(terrain_spec=terrains.DEFAULT_HILLS) -> dict:
@@ -108,7 +155,8 @@ def hills_defaults(terrain_spec=terrains.DEFAULT_HILLS) -> dict:
 
 
 def make_hills_params(terrain=terrains.DEFAULT_HILLS, min_position=None, max_position=None, max_speed=None,
-                      goal_position=None, goal_velocity=0.0, reward="default") -> np.ndarray:
+                      goal_position=None, goal_velocity=0.0, reward="default", potential_scale=POTENTIAL_SCALE,
+                      potential_gamma=1.0) -> np.ndarray:
     """``tdlab/MountainCarHills-v0``: a terrain with defaults from :func:`hills_defaults`."""
     kind, _ = terrains.parse_terrain(terrain)
     defaults = hills_defaults(terrain) if kind == "hills" else dict(
@@ -116,7 +164,8 @@ def make_hills_params(terrain=terrains.DEFAULT_HILLS, min_position=None, max_pos
     given = dict(min_position=min_position, max_position=max_position, max_speed=max_speed,
                  goal_position=goal_position)
     merged = {k: (defaults[k] if v is None else v) for k, v in given.items()}
-    return make_params(terrain, goal_velocity=goal_velocity, reward=reward, **merged)
+    return make_params(terrain, goal_velocity=goal_velocity, reward=reward, potential_scale=potential_scale,
+                       potential_gamma=potential_gamma, **merged)
 
 
 @njit(cache=True)
@@ -138,9 +187,11 @@ def step(params, state, action):
     """One step of the law of motion in place; return ``(reward, terminated)``."""
     position = state[0]
     velocity = state[1]
+    kind = params[P_REWARD]
+    phi = potential(params, position, velocity) if kind == 3.0 else 0.0
     max_speed = params[P_MAX_SPEED]
     min_position = params[P_MIN_POSITION]
-    velocity += (action - 1) * FORCE + terrains.slope_factor(params[P_TERRAIN:], position) * (-GRAVITY)
+    velocity += (action - 1) * FORCE + terrains.slope_factor(params[P_TERRAIN:P_POTENTIAL], position) * (-GRAVITY)
     velocity = min(max(velocity, -max_speed), max_speed)
     position += velocity
     position = min(max(position, min_position), params[P_MAX_POSITION])
@@ -149,7 +200,9 @@ def step(params, state, action):
     state[0] = position
     state[1] = velocity
     terminated = position >= params[P_GOAL_POSITION] and velocity >= params[P_GOAL_VELOCITY]
-    kind = params[P_REWARD]
+    if kind == 3.0:  # default + F, F = γ Φ(s') − Φ(s) and Φ(terminal) = 0
+        phi_next = 0.0 if terminated else potential(params, position, velocity)
+        return (0.0 if terminated else -1.0) + params[P_POTENTIAL + 1] * phi_next - phi, terminated
     if kind == 2.0:  # shaped
         reward = position + 0.5
         if terminated:

@@ -65,7 +65,7 @@ class MountainCarRenderer(SurfaceRenderer):
                  height: int = HEIGHT):
         super().__init__(width, height, render_mode, fps)
         self.params = np.asarray(params, dtype=np.float64).copy()
-        self.block = np.ascontiguousarray(self.params[mc.P_TERRAIN:])
+        self.block = np.ascontiguousarray(self.params[mc.P_TERRAIN:mc.P_POTENTIAL])
         self.min_position = float(self.params[mc.P_MIN_POSITION])
         self.max_position = float(self.params[mc.P_MAX_POSITION])
         self.goal_position = float(self.params[mc.P_GOAL_POSITION])

@@ -206,6 +206,9 @@ class Learner(Strict):
                  Annotated[Union[DecreasingStepSize, VisitCountStepSize], Field(discriminator="kind")]]
     gamma: Probability
     q_init: Union[Annotated[float, Field(allow_inf_nan=False)], UniformInit] = 0.0
+    #: How a time-limit truncation ends the TD target: ``bootstrap`` (it is not the end of the MDP,
+    #: the right default) or ``terminal`` (as code written for old Gym's single ``done`` flag did).
+    truncation: Literal["bootstrap", "terminal"] = "bootstrap"
 
 
 class LearningCurvesHints(Strict):
@@ -262,6 +265,26 @@ class Study(Strict):
     cases: list[dict[str, Any]] = []
     snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
     plots: PlotHints = PlotHints()
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The environment's keyword arguments, with the discount of potential-based shaping filled in.
+
+        ``reward: potential`` adds ``F = γ Φ(s') − Φ(s)``; it leaves the optimal
+        policy unchanged only for the learner's own γ, so tdlab passes it.
+        """
+        kwargs = dict(self.env.kwargs)
+        if kwargs.get("reward") == "potential":
+            kwargs.setdefault("potential_gamma", self.learner.gamma)
+        return kwargs
+
+    @model_validator(mode="after")
+    def _shaping_uses_the_learners_gamma(self):
+        given = self.env.kwargs.get("potential_gamma")
+        if given is not None and given != self.learner.gamma:
+            raise ValueError(f"env.potential_gamma: potential-based shaping keeps the optimal policy only with the "
+                             f"learner's discount (learner.gamma = {self.learner.gamma}, got {given}); leave it out "
+                             "and tdlab fills it in")
+        return self
 
     def snapshot_moments(self) -> list[tuple[str, int]]:
         """``(label, episode)`` of each snapshot: the learned state before that training episode.

@@ -50,7 +50,7 @@ def goal_position(study) -> float | None:
     spec = COMPILED_ENVS.get(study.env.id)
     if spec is None or spec.kind != MOUNTAIN_CAR:
         return None
-    return float(spec.params(study.env.id, study.env.kwargs)[mountain_car.P_GOAL_POSITION])
+    return float(spec.params(study.env.id, study.env_kwargs())[mountain_car.P_GOAL_POSITION])
 
 
 def plot_run(directory: str | Path) -> list[Path]:
