@@ -114,3 +114,33 @@ def test_the_engines_fill_in_the_learners_gamma_and_refuse_another():
     assert np.isfinite(compiled.episodes["return"]).all() and np.isfinite(python.episodes["return"]).all()
     with pytest.raises(UserError, match="env.potential_gamma"):
         tdlab.run({**raw, "env": {"id": "MountainCar-v0", "reward": "potential", "potential_gamma": 0.5}})
+
+
+def test_a_goal_that_does_not_end_the_episode_pays_on_every_step_there():
+    env = MountainCarHillsEnv(terrain="mountaincar", reward="shaped", terminate_at_goal=False)
+    env.reset(seed=0)
+    env.state[:] = [0.55, 0.02]
+    _, reward, terminated, _, _ = env.step(2)
+    assert not terminated and reward == pytest.approx(env.state[0] + 0.5 + 1.0)
+    ends = MountainCarHillsEnv(terrain="mountaincar", reward="shaped")
+    ends.reset(seed=0)
+    ends.state[:] = [0.55, 0.02]
+    assert ends.step(2)[2]  # the default: the goal ends the episode
+    with pytest.raises(UserError, match="env.terminate_at_goal"):
+        MountainCarHillsEnv(terminate_at_goal="no")
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_without_termination_at_the_goal_episodes_run_to_the_cap_and_success_still_counts(engine):
+    raw = {"name": "hills", "env": {"id": "tdlab/MountainCarHills-v0", "terrain": "three-hills",
+                                    "terminate_at_goal": False, "max_episode_steps": 300},
+           "features": {"kind": "bins", "bins": [20, 20], "low": [-1.2, -0.09], "high": [4.0, 0.09]},
+           "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 0.9}, "exploration": {"epsilon": 0.5},
+           "episodes": 150, "seeds": 2, "seed": 0}
+    results = tdlab.run(raw, engine=engine)
+    e = results.episodes
+    assert (e["length"] == 300).all()
+    goal = 3.6  # the three-hills goal: the last peak
+    assert e["success"].any()  # reached without ending the episode
+    assert (e.loc[e["success"], "max_position"] >= goal).all()
+    assert (e.loc[~e["success"], "max_position"] < goal).all()

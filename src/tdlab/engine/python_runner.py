@@ -26,6 +26,10 @@ from tdlab.features.discrete import discrete_index
 from tdlab.learners import td
 
 
+#: MountainCar-v0 keyword arguments that only tdlab's kernel takes (Gymnasium's class does not).
+TDLAB_MOUNTAIN_CAR_KEYS = {"reward", "potential_scale", "potential_gamma", "terminate_at_goal"}
+
+
 def make_env(study, render_mode: str | None = None) -> gym.Env:
     """``gymnasium.make`` of a study's env, with its step cap and keyword arguments.
 
@@ -37,7 +41,7 @@ def make_env(study, render_mode: str | None = None) -> gym.Env:
     import_env_modules(study.env)
     env_id, kwargs = study.env.id, study.env_kwargs()
     cap = study.env.max_episode_steps
-    if env_id == "MountainCar-v0" and "reward" in kwargs:
+    if env_id == "MountainCar-v0" and set(kwargs) & TDLAB_MOUNTAIN_CAR_KEYS:
         env_id = "tdlab/MountainCarHills-v0"
         kwargs = {"terrain": "mountaincar", "min_position": -1.2, "max_position": 0.6, "max_speed": 0.07,
                   "goal_position": 0.5, **kwargs}

@@ -76,13 +76,13 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
     "MountainCar-v0": CompiledEnv(
         kind=MOUNTAIN_CAR, obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
         default_max_episode_steps=200, make_params=mountain_car.make_v0_params,
-        kwargs=("goal_velocity", "reward", "potential_scale", "potential_gamma"), stats=mountain_car.STATS,
+        kwargs=("goal_velocity", "reward", "potential_scale", "potential_gamma", "terminate_at_goal"), stats=mountain_car.STATS,
     ),
     "tdlab/MountainCarHills-v0": CompiledEnv(
         kind=MOUNTAIN_CAR, obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
         default_max_episode_steps=500, make_params=mountain_car.make_hills_params,
         kwargs=("terrain", "min_position", "max_position", "max_speed", "goal_position", "goal_velocity", "reward",
-                "potential_scale", "potential_gamma"),
+                "potential_scale", "potential_gamma", "terminate_at_goal"),
         stats=mountain_car.STATS,
     ),
     "tdlab/CollisionAvoidance-v0": CompiledEnv(
@@ -147,7 +147,7 @@ def env_stats_reset(kind, state, stats):
 def env_stats_update(kind, params, state, terminated, stats):
     """Fold one step into the per-episode statistics."""
     if kind == MOUNTAIN_CAR:
-        mountain_car.stats_update(state, terminated, stats)
+        mountain_car.stats_update(params, state, terminated, stats)
     elif kind == CHAIN and terminated:
         stats[0] = 1.0
     elif kind == ROBOT:

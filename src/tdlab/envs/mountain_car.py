@@ -49,6 +49,9 @@ defaults to ``default``.  Start: position uniform in [−0.6, −0.4], velocity 
 Episode end: termination when ``position ≥ goal_position`` and ``velocity ≥
 goal_velocity``; truncation by the step cap (200 for v0, 500 for the hills).
 Episode statistics: ``success`` (the goal was reached) and ``max_position``.
+``terminate_at_goal: false`` lets the episode go on after the goal (until the
+cap), the goal step's reward paid on every step spent there: a set-up some
+implementations used, kept to measure what it changes.
 """
 
 from __future__ import annotations
@@ -78,7 +81,8 @@ P_MIN_POSITION, P_MAX_POSITION, P_MAX_SPEED, P_GOAL_POSITION, P_GOAL_VELOCITY, P
 P_TERRAIN = 6
 #: Potential-based shaping: scale, γ, U_min, U(goal) − U_min.
 P_POTENTIAL = P_TERRAIN + terrains.TERRAIN_PARAMS
-N_PARAMS = P_POTENTIAL + 4
+P_TERMINATE_AT_GOAL = P_POTENTIAL + 4  # 1: reaching the goal ends the episode (Gymnasium's); 0: it goes on
+N_PARAMS = P_POTENTIAL + 5
 POTENTIAL_SCALE = 10.0  # Φ at rest on the goal, in units of the per-step reward
 
 #: Per-episode statistics the kernel records (columns of the episodes table).
@@ -87,7 +91,7 @@ STATS = ("success", "max_position")
 
 def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6, max_speed=0.07,
                 goal_position=0.5, goal_velocity=0.0, reward="gymnasium", potential_scale=POTENTIAL_SCALE,
-                potential_gamma=1.0) -> np.ndarray:
+                potential_gamma=1.0, terminate_at_goal=True) -> np.ndarray:
     """The kernel's parameter vector; bad values raise a UserError naming them."""
     from tdlab.errors import UserError
 
@@ -122,7 +126,10 @@ def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6,
     u_range = potential_energy(block, goal_position) - u_min
     if reward == "potential" and not u_range > 0:
         raise UserError("env.reward: potential shaping needs the goal above the track's lowest point")
-    params[P_POTENTIAL:] = (potential_scale, potential_gamma, u_min, u_range if u_range > 0 else 1.0)
+    params[P_POTENTIAL:P_TERMINATE_AT_GOAL] = (potential_scale, potential_gamma, u_min, u_range if u_range > 0 else 1.0)
+    if not isinstance(terminate_at_goal, bool):
+        raise UserError(f"env.terminate_at_goal: true or false (got {terminate_at_goal!r})")
+    params[P_TERMINATE_AT_GOAL] = 1.0 if terminate_at_goal else 0.0
     return params
 
 
@@ -141,10 +148,10 @@ def potential(params, position, velocity):
 
 
 def make_v0_params(goal_velocity=0.0, reward="gymnasium", potential_scale=POTENTIAL_SCALE,
-                   potential_gamma=1.0) -> np.ndarray:
+                   potential_gamma=1.0, terminate_at_goal=True) -> np.ndarray:
     """``MountainCar-v0``: the standard terrain and bounds."""
     return make_params(goal_velocity=goal_velocity, reward=reward, potential_scale=potential_scale,
-                       potential_gamma=potential_gamma)
+                       potential_gamma=potential_gamma, terminate_at_goal=terminate_at_goal)
 
 
 def hills_defaults(terrain_spec=terrains.DEFAULT_HILLS) -> dict:
@@ -156,7 +163,7 @@ def hills_defaults(terrain_spec=terrains.DEFAULT_HILLS) -> dict:
 
 def make_hills_params(terrain=terrains.DEFAULT_HILLS, min_position=None, max_position=None, max_speed=None,
                       goal_position=None, goal_velocity=0.0, reward="default", potential_scale=POTENTIAL_SCALE,
-                      potential_gamma=1.0) -> np.ndarray:
+                      potential_gamma=1.0, terminate_at_goal=True) -> np.ndarray:
     """``tdlab/MountainCarHills-v0``: a terrain with defaults from :func:`hills_defaults`."""
     kind, _ = terrains.parse_terrain(terrain)
     defaults = hills_defaults(terrain) if kind == "hills" else dict(
@@ -165,7 +172,7 @@ def make_hills_params(terrain=terrains.DEFAULT_HILLS, min_position=None, max_pos
                  goal_position=goal_position)
     merged = {k: (defaults[k] if v is None else v) for k, v in given.items()}
     return make_params(terrain, goal_velocity=goal_velocity, reward=reward, potential_scale=potential_scale,
-                       potential_gamma=potential_gamma, **merged)
+                       potential_gamma=potential_gamma, terminate_at_goal=terminate_at_goal, **merged)
 
 
 @njit(cache=True)
@@ -199,15 +206,16 @@ def step(params, state, action):
         velocity = 0.0
     state[0] = position
     state[1] = velocity
-    terminated = position >= params[P_GOAL_POSITION] and velocity >= params[P_GOAL_VELOCITY]
+    at_goal = position >= params[P_GOAL_POSITION] and velocity >= params[P_GOAL_VELOCITY]
+    terminated = at_goal and params[P_TERMINATE_AT_GOAL] != 0.0
     if kind == 3.0:  # default + F, F = γ Φ(s') − Φ(s) and Φ(terminal) = 0
         phi_next = 0.0 if terminated else potential(params, position, velocity)
-        return (0.0 if terminated else -1.0) + params[P_POTENTIAL + 1] * phi_next - phi, terminated
+        return (0.0 if at_goal else -1.0) + params[P_POTENTIAL + 1] * phi_next - phi, terminated
     if kind == 2.0:  # shaped
         reward = position + 0.5
-        if terminated:
+        if at_goal:
             reward += 1.0
-    elif kind == 1.0 and terminated:  # default: the goal step costs nothing
+    elif kind == 1.0 and at_goal:  # default: the goal step costs nothing
         reward = 0.0
     else:
         reward = -1.0
@@ -221,8 +229,9 @@ def stats_reset(state, stats):
 
 
 @njit(cache=True)
-def stats_update(state, terminated, stats):
-    if terminated:
+def stats_update(params, state, terminated, stats):
+    """``success``: the goal was reached (at any step, also when reaching it does not end the episode)."""
+    if state[0] >= params[P_GOAL_POSITION] and state[1] >= params[P_GOAL_VELOCITY]:
         stats[0] = 1.0
     if state[0] > stats[1]:
         stats[1] = state[0]

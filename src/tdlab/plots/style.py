@@ -17,12 +17,26 @@ BAND = "bands: 95% bootstrap CI of the mean over seeds (not the spread of the se
 
 
 def caption(fig, text: str) -> None:
-    """A caption under the figure that says what it shows (seeds, band, smoothing, which policy)."""
-    fig.text(0.01, -0.01, text, ha="left", va="top", fontsize=7.5, wrap=True, color="0.25")
+    """A caption under the figure that says what it shows (seeds, band, smoothing, which policy).
+
+    It is placed by :func:`save`, below everything else drawn (rotated tick labels included).
+    """
+    fig._tdlab_caption = text
+
+
+def _place_caption(fig) -> None:
+    text = getattr(fig, "_tdlab_caption", None)
+    if not text:
+        return
+    box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    fig.text(max(box.x0, 0.0) / width, box.y0 / height - 0.08 / height, text, ha="left", va="top",
+             fontsize=7.5, wrap=True, color="0.25")
 
 
 def save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
+    _place_caption(fig)
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
     plt.close(fig)
     return path
