@@ -228,6 +228,12 @@ RUNTIME = Path(runtime.__file__)
 
 def test_runtime_imports_only_the_standard_library():
     tree = ast.parse(RUNTIME.read_text(encoding="utf-8"))
+    # `runtime.py drive` hands over to the drive loop: the standard-library-only package beside it
+    # (tdlab/device, copied as device/; tests/test_drive_device.py checks that package's imports).
+    (drive,) = [node for node in tree.body if isinstance(node, ast.FunctionDef) and node.name == "drive"]
+    tree.body.remove(drive)
+    assert {n.module for n in ast.walk(drive) if isinstance(n, ast.ImportFrom)} == {"tdlab.device.drive",
+                                                                                    "device.drive"}
     modules = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):

@@ -5,6 +5,8 @@
     tdlab plot DIR                        redraw a run folder's figures
     tdlab render DIR --agent K --out F    a GIF/MP4 of agent K's greedy episodes (or --window)
     tdlab export DIR --agent K --out F    agent K's greedy policy as JSON, for tdlab/runtime.py
+    tdlab drive POLICY --robot ROBOT      drive a robot (or the sim) with an exported policy
+    tdlab emulate-robot [--fault KIND]    the robot's firmware on a pseudo-terminal, for rehearsals
 
 Bad input ends with one message naming the key and value, exit status 2, and
 nothing written.
@@ -274,6 +276,68 @@ def export(
     out.print(f"  observation: {', '.join(policy.observation_names)}", soft_wrap=True, markup=False, highlight=False)
     out.print(f"  read it with {Path(runtime.__file__)} (standard library only): "
               "Policy.load(FILE).act(observation)", soft_wrap=True, markup=False, highlight=False)
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+             add_help_option=False)
+def drive(ctx: typer.Context) -> None:
+    """Drive a robot with an exported policy: tdlab drive POLICY.json --robot sim|serial:PORT[@BAUD]|i2c:BUS:ADDR.
+
+    The same loop as `python runtime.py drive` on the robot (tdlab/device,
+    standard library only); `tdlab drive --help` lists every option and exit
+    status.  Guide: docs/robot-hardware.md.
+    """
+    from tdlab.device.drive import main as drive_main
+
+    raise typer.Exit(drive_main(list(ctx.args), prog="tdlab drive"))
+
+
+@app.command("emulate-robot")
+def emulate_robot(
+    map_file: Optional[Path] = typer.Option(None, "--map", help="An arena map file (default: the thesis arena)."),
+    start: Optional[str] = typer.Option(None, "--start", help="Start pose X,Y,HEADING (default: the map's start)."),
+    faults: List[str] = typer.Option([], "--fault",
+                                     help="silent-after:N, corrupt:P or sensor-stuck:N; repeatable."),
+    log_file: Optional[Path] = typer.Option(None, "--log", help="Write every event as a JSON line to this new file."),
+    rays: str = typer.Option("-60,0,60", "--rays", help="Ray angles in degrees, comma-separated."),
+    units_per_metre: float = typer.Option(100.0, "--units-per-metre", help="Arena px per metre (rays are sent in mm)."),
+    watchdog_ms: int = typer.Option(500, "--watchdog-ms", help="Stop the servos after this long without a command."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the corrupt:P fault's random bit flips."),
+) -> None:
+    """Emulate the robot's firmware on a pseudo-terminal, backed by the simulated arena.
+
+    Prints the terminal's device path as its first line, then serves the
+    framed serial protocol until SIGINT/SIGTERM (drive it with
+    `tdlab drive POLICY.json --robot serial:PATH`).
+    """
+    from tdlab.emulator.robot import EmulatedRobot
+    from tdlab.emulator.serve import EventLog, parse_faults, parse_start, serve
+
+    try:
+        fault_settings = parse_faults(faults)
+        pose = parse_start(start) if start is not None else None
+        try:
+            angles = [float(a) for a in rays.split(",")]
+        except ValueError:
+            raise UserError(f"--rays {rays}: needs angles in degrees separated by commas, e.g. -60,0,60") from None
+        if not 0 < units_per_metre < float("inf"):
+            raise UserError(f"--units-per-metre: must be > 0 (got {units_per_metre})")
+        if not 1 <= watchdog_ms <= 60000:
+            raise UserError(f"--watchdog-ms: must be between 1 and 60000 (got {watchdog_ms})")
+        robot = EmulatedRobot(map_file=None if map_file is None else str(map_file), rays=angles, start=pose,
+                              units_per_metre=units_per_metre, watchdog_ms=watchdog_ms,
+                              stuck_after=fault_settings.get("sensor-stuck"))
+        if pose is not None and robot.contact:
+            raise UserError(f"--start {start}: the car there touches a wall or leaves the arena")
+        log = EventLog(None if log_file is None else str(log_file))
+    except UserError as exc:
+        _fail(str(exc))
+        return
+    robot.on_event = log
+    try:
+        serve(robot, fault_settings, log, seed=seed)
+    finally:
+        log.close()
 
 
 def main() -> None:

@@ -12,7 +12,9 @@ computer next to a policy file written by ``tdlab export``::
     policy.q_values([position, velocity]) # q(s, a) for every action, a list of floats
 
 or from a shell: ``python runtime.py policy.json 0.1 -0.02`` prints the greedy
-action's index and name.
+action's index and name, and ``python runtime.py drive policy.json --robot
+ROBOT`` drives a robot with it (the ``device`` folder beside this file; see
+``tdlab/device/__init__.py`` and docs/robot-hardware.md).
 
 The greedy action is ``argmax_a q(s, a)``; on ties the lowest index wins, as in
 ``tdlab.agent.TrainedAgent.act``.  An observation of the wrong length, or with a
@@ -447,9 +449,32 @@ class Policy:
             self.kind, self.agent, self.study, self.env_id, size, self.n_actions)
 
 
+def drive(argv) -> int:
+    """``python runtime.py drive POLICY.json --robot ROBOT ...``: drive a robot (the ``device`` package beside this file).
+
+    The drive loop lives in ``tdlab/device/`` (standard library only, like this
+    file); on a robot, copy that folder next to ``runtime.py`` as ``device/``.
+    """
+    if __package__:  # tdlab.runtime
+        from tdlab.device.drive import main as drive_main
+    else:
+        try:
+            from device.drive import main as drive_main
+        except ImportError as exc:
+            print("error: the drive loop needs the device/ folder beside runtime.py ({})".format(exc),
+                  file=sys.stderr)
+            return 2
+    return drive_main(argv)
+
+
 def main(argv=None) -> int:
-    """``python runtime.py POLICY.json V1 V2 ...``: print the greedy action's index and name."""
+    """``python runtime.py POLICY.json V1 V2 ...``: print the greedy action's index and name.
+
+    ``python runtime.py drive POLICY.json --robot ROBOT ...`` drives a robot instead (see :func:`drive`).
+    """
     args = sys.argv[1:] if argv is None else list(argv)
+    if args and args[0] == "drive":
+        return drive(args[1:])
     if not args or args[0] in ("-h", "--help"):
         print("usage: python runtime.py POLICY.json V1 V2 ...  (prints the greedy action's index and name)")
         return 0 if args else 2
