@@ -61,7 +61,7 @@ int main(void) {
             sscanf(rest, "%4095s", hex);
             size_t n = from_hex(hex, in, sizeof in);
             size_t m = tdlab_cobs_decode(in, n, out);
-            if (m == 0 && n != 1) printf("ERR\n"); else print_hex(out, m);
+            if (m == 0 && !(n == 1 && in[0] == 1)) printf("ERR\n"); /* "01" is the empty frame */ else print_hex(out, m);
         } else if (!strcmp(verb, "pack")) {
             sscanf(rest, "%lu %lu %4095s", &a, &b, hex);
             size_t n = from_hex(hex, in, sizeof in);

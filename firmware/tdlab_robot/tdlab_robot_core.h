@@ -42,8 +42,7 @@ typedef struct {
     uint32_t last_command; /* when the last valid command arrived */
     uint8_t fed;           /* 1 once a valid command arrived (the watchdog is armed) */
     uint8_t have_seq;
-    uint16_t last_seq;     /* the last COMMAND's seq, for duplicates within its ttl */
-    uint32_t last_seq_expiry;
+    uint16_t last_seq;     /* the last COMMAND's seq: a retransmission of it is never run again */
     uint16_t tx_seq;       /* seq of the next frame the robot sends */
     uint16_t rejected;     /* frames refused since start (mod 65536) */
     uint8_t watchdog_latched;
@@ -141,14 +140,13 @@ static inline size_t tdlab_robot_on_body(tdlab_robot *r, const uint8_t *body, si
         uint8_t code = body[4];
         uint16_t ttl = tdlab_get16(body + 5);
         uint8_t status;
-        if (r->have_seq && seq == r->last_seq && !tdlab_reached(now, r->last_seq_expiry)) {
+        if (r->have_seq && seq == r->last_seq) {
             r->last_command = now; /* a retransmission is still a sign of life */
             status = TDLAB_DUPLICATE;
         } else {
             status = tdlab_robot_run(r, code, ttl, now);
             r->have_seq = 1;
             r->last_seq = seq;
-            r->last_seq_expiry = now + ttl;
         }
         tdlab_put16(payload, seq);
         payload[2] = status;

@@ -158,7 +158,7 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
                 sent = time.monotonic()
                 status = link.command(code, ttl_ms)
                 last_answer = time.monotonic()
-                if status != frames.DUPLICATE:
+                if status in (frames.ACCEPTED, frames.DUPLICATE):  # DUPLICATE: it ran once, its ACK was lost
                     pose.commanded(name)
                 record.update(observation=obs, state=policy.state_index(obs) if policy.tabular else None,
                               action=action, action_name=name, code=code,

@@ -28,9 +28,11 @@ Payloads (multi-byte fields big-endian):
 * COMMAND ``[code u8][ttl_ms u16]``: ``code`` is the thesis' command byte
   (1 forward, 2 left, 3 right, 4 backward, 5 nothing; any other value stops
   and detaches the servos).  The command expires ``ttl_ms`` after the robot
-  receives it: a longer motion is cut there, and a retransmission of the same
-  ``seq`` is acknowledged again but never run again.  Every valid COMMAND
-  feeds the robot's watchdog.
+  receives it: a longer motion is cut there.  A retransmission (the same
+  ``seq`` as the last COMMAND) is acknowledged DUPLICATE and never run again,
+  however late it comes; the computer starts its numbering at a random
+  ``seq``, so a restarted drive is not taken for a retransmission.  Every
+  valid COMMAND (a retransmission too) feeds the robot's watchdog.
 * SENSE ``[]``: asks for the latest readings.
 * ACK ``[acked_seq u16][status u8]``: the answer to a COMMAND; status 0
   ACCEPTED (running), 1 DUPLICATE (already run, not run again), 2 STOPPED (a

@@ -35,8 +35,7 @@ class RobotCore:
         self.last_command = 0
         self.fed = False
         self.have_seq = False
-        self.last_seq = 0
-        self.last_seq_expiry = 0
+        self.last_seq = 0  # the last COMMAND's seq: a retransmission of it is never run again
         self.tx_seq = 0
         self.rejected = 0
         self.watchdog_latched = False
@@ -96,14 +95,13 @@ class RobotCore:
         seq = frame.seq
         if frame.type == frames.COMMAND:
             code, ttl = frames.parse_command(frame.payload)
-            if self.have_seq and seq == self.last_seq and now < self.last_seq_expiry:
-                self.last_command = now
+            if self.have_seq and seq == self.last_seq:
+                self.last_command = now  # a retransmission is still a sign of life
                 status = frames.DUPLICATE
             else:
                 status = self.run(code, ttl, now)
                 self.have_seq = True
                 self.last_seq = seq
-                self.last_seq_expiry = now + ttl
             reply = frames.pack_body(frames.ACK, self.tx_seq, frames.ack_payload(seq, status))
             self.tx_seq = (self.tx_seq + 1) & 0xFFFF
             return reply, None, tripped

@@ -50,6 +50,10 @@ class EmulatedRobot:
         self._frozen = None
         self.reached_target = False
         self.contact = self._touching()
+        # Load the compiled kernels now, not on the first frame (that would take longer than an ack timeout).
+        kernel.step(self.params, self.state.copy(), 0)
+        kernel.arrived(self.params, self.state)
+        self.sensors(0)
 
     # ------------------------------------------------------------------ the arena
 
