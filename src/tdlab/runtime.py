@@ -458,6 +458,11 @@ def drive(argv) -> int:
     if __package__:  # tdlab.runtime
         from tdlab.device.drive import main as drive_main
     else:
+        import os
+
+        here = os.path.dirname(os.path.abspath(__file__))
+        if here not in sys.path:  # python -I (isolated) does not put the script's folder on the path
+            sys.path.insert(0, here)
         try:
             from device.drive import main as drive_main
         except ImportError as exc:
