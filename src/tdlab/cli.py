@@ -281,7 +281,7 @@ def export(
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
              add_help_option=False)
 def drive(ctx: typer.Context) -> None:
-    """Drive a robot with an exported policy: tdlab drive POLICY.json --robot sim|serial:PORT[@BAUD]|i2c:BUS:ADDR.
+    """Drive a robot with an exported policy (--robot sim, serial:PORT[@BAUD] or i2c:BUS[:ADDRESS]).
 
     The same loop as `python runtime.py drive` on the robot (tdlab/device,
     standard library only); `tdlab drive --help` lists every option and exit
