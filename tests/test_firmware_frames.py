@@ -215,5 +215,8 @@ def test_watchdog_motions_duplicates_and_ttl_of_the_core():
     core.tick(900)
     assert not core.moving  # the backward motion (600 ms) was cut at its ttl
     assert command(3, 7, 100, 950) == frames.STOPPED and core.pulses() == (0, 0)
+    assert command(4, 4, 1000, 2000) == frames.ACCEPTED
+    assert not core.tick(2599) and core.pulses() == (1300, 1700)  # a running motion is not cut by the watchdog
+    assert core.tick(2600) and core.pulses() == (0, 0)  # it ends at 600 ms, and the watchdog detaches then
     assert not core.tick(5000)  # a detached robot has nothing to stop
-    assert core.watchdog_stops == 1
+    assert core.watchdog_stops == 2

@@ -10,7 +10,8 @@
  *
  * Nothing blocks: the I2C callbacks only copy bytes; loop() runs the frames, ends motions on time
  * (millis(), no delay()) and enforces the watchdog: no valid command for TDLAB_WATCHDOG_MS (500 ms)
- * detaches the servos, so a crashed or unplugged computer cannot leave the robot driving.
+ * detaches the servos once the running motion (at most 600 ms) has ended, so a crashed or
+ * unplugged computer cannot leave the robot driving.
  * The rules themselves are in tdlab_robot_core.h (plain C, tested on the host by tdlab's suite).
  *
  * Optional sensors on the Arduino (sensors.source: link): set TDLAB_N_RAYS > 0 and the HC-SR04
@@ -95,7 +96,8 @@ static void read_sensors(uint32_t now) {
     sensors.whiskers = (uint8_t)((digitalRead(LEFT_WHISKER_PIN) == LOW ? 1 : 0) |
                                  (digitalRead(RIGHT_WHISKER_PIN) == LOW ? 2 : 0));
 #if TDLAB_N_RAYS > 0
-    /* one sensor per call, in turn, so that they never hear each other's echoes */
+    /* one sensor per call, in turn, so that they never hear each other's echoes; pulseIn() holds
+       loop() for up to ECHO_TIMEOUT_US (25 ms), which the 64-byte serial buffer absorbs at 115200 baud */
     static uint8_t next = 0;
     static uint32_t last_ping = 0;
     if (now - last_ping >= 30) {

@@ -111,10 +111,15 @@ static inline void tdlab_robot_on_code(tdlab_robot *r, uint8_t code, uint32_t no
     tdlab_robot_run(r, code, 0xFFFF, now);
 }
 
-/* Ends finished motions and enforces the watchdog; call it as often as possible. */
+/*
+ * Ends finished motions and enforces the watchdog; call it as often as possible.
+ * The watchdog detaches the servos once watchdog_ms have passed since the last valid command
+ * and no motion is running: a motion is bounded by itself (at most 600 ms, and its ttl), so
+ * the robot stops at the latest max(watchdog_ms, that motion's time) after the computer fell silent.
+ */
 static inline void tdlab_robot_tick(tdlab_robot *r, uint32_t now) {
     if (r->moving && tdlab_reached(now, r->motion_end)) r->moving = 0;
-    if (r->fed && r->code != 0 && tdlab_reached(now, r->last_command + r->watchdog_ms)) {
+    if (r->fed && r->code != 0 && !r->moving && tdlab_reached(now, r->last_command + r->watchdog_ms)) {
         r->code = 0;
         r->moving = 0;
         r->watchdog_latched = 1;

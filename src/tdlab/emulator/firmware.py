@@ -71,10 +71,13 @@ class RobotCore:
         self.run(code, 0xFFFF, now)
 
     def tick(self, now: int) -> bool:
-        """End finished motions, enforce the watchdog; True if the watchdog stopped the servos now."""
+        """End finished motions, enforce the watchdog; True if the watchdog stopped the servos now.
+
+        As in C: the watchdog waits for a running (bounded) motion to end before it detaches.
+        """
         if self.moving and now >= self.motion_end:
             self.moving = False
-        if self.fed and self.code != 0 and now >= self.last_command + self.watchdog_ms:
+        if self.fed and self.code != 0 and not self.moving and now >= self.last_command + self.watchdog_ms:
             self.code = 0
             self.moving = False
             self.watchdog_latched = True

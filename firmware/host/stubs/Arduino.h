@@ -1,0 +1,46 @@
+/* Arduino.h stand-in: just enough of the Arduino core to compile and run tdlab_robot.ino on a computer. */
+#ifndef TDLAB_STUB_ARDUINO_H
+#define TDLAB_STUB_ARDUINO_H
+#include <stddef.h>
+#include <stdint.h>
+
+#include <deque>
+#include <vector>
+
+#define HIGH 1
+#define LOW 0
+#define INPUT 0
+#define OUTPUT 1
+
+extern unsigned long stub_millis;
+extern int stub_pin_level[64];
+inline unsigned long millis() { return stub_millis; }
+inline void pinMode(uint8_t, uint8_t) {}
+inline int digitalRead(uint8_t pin) { return stub_pin_level[pin]; }
+inline void digitalWrite(uint8_t, uint8_t) {}
+inline void delayMicroseconds(unsigned int) {}
+inline unsigned long pulseIn(uint8_t, uint8_t, unsigned long) { return 0; }
+inline void noInterrupts() {}
+inline void interrupts() {}
+
+struct StubSerial {
+    std::deque<uint8_t> in;
+    std::vector<uint8_t> out;
+    void begin(long) {}
+    int available() { return (int)in.size(); }
+    int read() {
+        int b = in.front();
+        in.pop_front();
+        return b;
+    }
+    size_t write(uint8_t b) {
+        out.push_back(b);
+        return 1;
+    }
+    size_t write(const uint8_t *data, size_t n) {
+        out.insert(out.end(), data, data + n);
+        return n;
+    }
+};
+extern StubSerial Serial;
+#endif
