@@ -422,3 +422,12 @@ def test_external_pose_from_a_fifo_newest_line_wins_and_goes_stale(tmp_path):
     finally:
         os.close(writer)
         pose.close()
+
+
+def test_the_documented_frame_example():
+    """docs/robot-hardware.md's example frame, byte for byte."""
+    body = frames.pack_body(frames.COMMAND, 258, frames.command_payload(1, 100))
+    assert body.hex(" ") == "01 01 01 02 01 00 64 a1 ea"
+    wire = bytes([frames.DELIMITER]) + frames.encode(frames.COMMAND, 258, frames.command_payload(1, 100))
+    assert wire.hex(" ") == "00 06 01 01 01 02 01 04 64 a1 ea 00"
+    assert wire.hex(" ") in (Path(__file__).resolve().parents[1] / "docs" / "robot-hardware.md").read_text()

@@ -97,7 +97,8 @@ static void read_sensors(uint32_t now) {
                                  (digitalRead(RIGHT_WHISKER_PIN) == LOW ? 2 : 0));
 #if TDLAB_N_RAYS > 0
     /* one sensor per call, in turn, so that they never hear each other's echoes; pulseIn() holds
-       loop() for up to ECHO_TIMEOUT_US (25 ms), which the 64-byte serial buffer absorbs at 115200 baud */
+       loop() for up to ECHO_TIMEOUT_US (25 ms); the 64-byte serial buffer holds what arrives meanwhile,
+       since the computer sends one short frame and waits for its answer */
     static uint8_t next = 0;
     static uint32_t last_ping = 0;
     if (now - last_ping >= 30) {
@@ -145,6 +146,10 @@ void setup(void) {
     tdlab_robot_init(&robot, TDLAB_WATCHDOG_MS);
     Serial.begin(SERIAL_BAUD);
     Wire.begin(I2C_ADDRESS);
+    /* Wire.begin() turns on the ATmega's internal pull-ups, to 5 V; the Pi's pins take 3.3 V only.
+       Turn them off: the Pi's own 1.8 kΩ pull-ups to 3.3 V hold the lines (docs/robot-hardware.md). */
+    digitalWrite(SDA, LOW);
+    digitalWrite(SCL, LOW);
     Wire.onReceive(on_i2c_receive);
     Wire.onRequest(on_i2c_request);
 }

@@ -11,6 +11,8 @@
 #define LOW 0
 #define INPUT 0
 #define OUTPUT 1
+#define SDA 18 /* A4 on the Uno */
+#define SCL 19 /* A5 */
 
 extern unsigned long stub_millis;
 extern int stub_pin_level[64];
