@@ -174,6 +174,22 @@ def test_bad_input_is_refused_with_status_2_naming_it(trained, tmp_path, capsys)
     assert existing.read_text() == "keep me\n"
     assert device_drive.main([str(tmp_path / "missing.json"), "--robot", "sim"]) == 2
     assert "missing.json" in capsys.readouterr().err
+    car = dict(json.loads(trained["file"].read_text()), env_id="MountainCar-v0")
+    (tmp_path / "car.json").write_text(json.dumps(car))
+    assert device_drive.main([str(tmp_path / "car.json"), "--robot", "sim"]) == 2
+    assert "MountainCar-v0 cannot drive a robot" in capsys.readouterr().err
+    # The sim's map and the configuration must describe the same arena.
+    open_map = {"arena": {"width": 1000, "height": 1000}, "walls": [], "target": [900, 900, 50, 50],
+                "start": {"x": 500, "y": 500, "heading": 0}}
+    (tmp_path / "open.json").write_text(json.dumps(open_map))
+    assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json")]) == 2
+    assert "config.arena.target" in capsys.readouterr().err
+    (tmp_path / "same.json").write_text(json.dumps({"arena": {"target": [900, 900, 50, 50], "target_point": [925, 925],
+                                                              "start": [500, 500, 0]}}))
+    assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
+                              str(tmp_path / "same.json"), "--steps", "3", "--rate", "1000"]) == 4
+    assert device_drive.main([policy, "--robot", "serial:/dev/null", "--map", str(tmp_path / "open.json")]) == 2
+    assert "--map" in capsys.readouterr().err
 
 
 def test_config_defaults_are_the_thesis_robot_and_yaml_reads_like_json(tmp_path):

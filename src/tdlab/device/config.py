@@ -124,7 +124,8 @@ def _merge(defaults: dict, given, where: str) -> dict:
         if inner in _OPEN_MAPPINGS:  # users add their own actions: given entries replace or extend the defaults
             if not isinstance(value, dict):
                 raise ConfigError("{}: needs a mapping (got {})".format(inner, _describe(value)))
-            result[key] = dict(defaults[key], **value)
+            result[key] = dict(defaults[key])
+            result[key].update((str(k), v) for k, v in value.items())
         elif isinstance(defaults[key], dict) and inner != "config.sensors.gpio":
             result[key] = _merge(defaults[key], value, inner)
         else:

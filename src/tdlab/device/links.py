@@ -238,9 +238,21 @@ class SimLink(FramedLink):
             from tdlab.emulator.robot import EmulatedRobot
         except ImportError as exc:
             raise MissingPackage("the sim backend needs tdlab itself (pip install tdlab): {}".format(exc)) from None
-        start = config.start
-        self.robot = EmulatedRobot(map_file=map_file, rays=config.rays, start=start,
+        self.robot = EmulatedRobot(map_file=map_file, rays=config.rays, start=config.start,
                                    units_per_metre=config.units_per_metre, watchdog_ms=int(config.watchdog_ms))
+        arena = self.robot.arena
+        for key, mine, theirs in (("target", config.target, arena.target),
+                                  ("target_point", config.target_point, arena.target_point),
+                                  ("car", config.car, arena.car)):
+            if [float(v) for v in mine] != [float(v) for v in theirs]:
+                from .config import ConfigError
+
+                raise ConfigError("config.arena.{}: {} is not the sim map's {} {}; give the map's values".format(
+                    key, mine, key, list(theirs)))
+        if self.robot.contact:
+            from .config import ConfigError
+
+            raise ConfigError("config.arena.start: the car at {} touches a wall of the sim map".format(config.start))
         self._reply = None
 
     def _send(self, body: bytes) -> None:
