@@ -94,8 +94,10 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
     last_fault_kind = None
     periods, step, last_answer = [], 0, started
     outcome = None
-    previous_handlers = _signals_raise() if _in_main_thread() else {}
-    try:
+    previous_handlers = {}
+    try:  # the handlers are installed inside the try, so that a signal at any moment still leaves through the stop
+        if _in_main_thread():
+            previous_handlers = _signals_raise()
         next_tick = started
         while outcome is None:
             if step >= steps:
