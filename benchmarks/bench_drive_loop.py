@@ -103,7 +103,10 @@ def main() -> None:
     from tdlab import runtime
     from tdlab.device.links import SerialLink, SimLink
 
+    from tdlab._compile_cache import source_fingerprint
+
     print(f"machine: {machine()}")
+    print(f"tdlab source fingerprint: {source_fingerprint(Path(runtime.__file__).parent)}")
     print(f"load average before: {os.getloadavg()}")
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
