@@ -362,7 +362,7 @@ def test_one_byte_i2c_retries_a_bounded_number_of_times_then_stops(trained):
 
 @pytest.fixture
 def mock_factory():
-    gpiozero = pytest.importorskip("gpiozero")
+    import gpiozero  # in the test extra
     from gpiozero.pins.mock import MockFactory
 
     factory = MockFactory()

@@ -16,6 +16,7 @@ import tdlab
 from tdlab.agent import load_agent
 from tdlab.device import drive as device_drive
 from tdlab.export import export_policy
+from tdlab.results.results import Results
 
 STARTUP_TIMEOUT = 180  # a cold numba cache compiles the arena kernel first
 
@@ -25,10 +26,14 @@ def trained(tmp_path_factory):
     """The robot-collision-avoidance preset at 2 seeds, and an agent whose greedy episode reaches the target."""
     directory = tmp_path_factory.mktemp("robot") / "run"
     tdlab.run("robot-collision-avoidance", seeds=2).save(directory, plots=False)
+    test_phase = Results.load(directory).episodes.query("phase == 'test'")
     for k in range(2):
         agent = load_agent(directory, k)
         actions, success = greedy_episode(agent)
         if success:
+            # The run's own greedy test phase (100 episodes from the same start) took this very path.
+            mine = test_phase[test_phase["agent"] == k]
+            assert len(mine) == 100 and (mine["length"] == len(actions)).all() and mine["success"].all()
             policy = directory.parent / f"policy{k}.json"
             export_policy(directory, k, policy)
             return {"run": directory, "agent": k, "policy": policy, "actions": actions}
