@@ -71,7 +71,7 @@ def steps_of(path: Path) -> list:
 def test_the_device_package_imports_only_the_standard_library_at_top_level():
     allowed_elsewhere = {"yaml", "runtime", "tdlab.runtime", "tdlab.emulator.robot"}
     for path in sorted(DEVICE.glob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"))
+        tree = ast.parse(path.read_text(encoding="utf-8"), feature_version=(3, 8))  # Python 3.8's grammar
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
                 names = [alias.name for alias in node.names]
@@ -284,9 +284,11 @@ def test_a_whisker_contact_ends_the_drive_as_a_collision(trained, tmp_path):
 class StandInBus:
     """An ``smbus2.SMBus`` stand-in with the emulated robot at one address; ``nack`` calls fail with EREMOTEIO."""
 
-    def __init__(self, robot, address=0x04, nack=()):
+    def __init__(self, robot, address=0x04, nack=(), late_reads=0):
         self.robot, self.address, self.nack = robot, address, set(nack)
         self.calls, self.reply, self.closed = [], b"", False
+        self.late_reads = late_reads  # reads that still see the previous reply (the Arduino's loop() is busy)
+        self.visible, self._pending_reads = b"", 0
 
     def _call(self, what, address):
         self.calls.append(what)
@@ -300,30 +302,39 @@ class StandInBus:
     def write_i2c_block_data(self, address, register, data):
         self._call("write_block", address)
         self.reply = self.robot.receive(bytes([register] + list(data))) or b""
+        self._pending_reads = self.late_reads
 
     def i2c_rdwr(self, *messages):
         import ctypes
 
         for message in messages:
             self._call("read", message.addr)
-            data = self.reply.ljust(message.len, b"\x00")[:message.len]
+            if self._pending_reads:
+                self._pending_reads -= 1
+            else:
+                self.visible = self.reply
+            data = self.visible.ljust(message.len, b"\x00")[:message.len]
             ctypes.memmove(message.buf, data, message.len)
 
     def close(self):
         self.closed = True
 
 
-def test_framed_i2c_drives_to_the_target_through_bus_errors(trained):
+def test_framed_i2c_drives_to_the_target_through_bus_errors(trained, tmp_path):
     import smbus2
 
     config = RobotConfig({"link": {"i2c_mode": "framed"}})
     robot = EmulatedRobot()
-    bus = StandInBus(robot, nack={3, 50, 51, 200})
+    bus = StandInBus(robot, nack={3, 50, 51, 200}, late_reads=2)
     link = I2CLink(bus, 0x04, "framed", config.ack_timeout_ms, config.retries, config.stop_code, smbus=smbus2)
     sensors, pose = parts(config, link)
-    result = drive(trained["policy"], link, sensors, pose, config, rate=1000)
+    log = tmp_path / "steps.jsonl"
+    result = drive(trained["policy"], link, sensors, pose, config, rate=1000, log=StepLog(str(log)))
     assert result.name == "target" and result.summary["steps"] == len(trained["actions"])
     assert link.counters["bus_errors"] == 4 and robot.reached_target and robot.core.code == 0
+    # Replies that were not ready yet were read again, not answered by sending the request again.
+    assert link.counters["stale_answers"] + link.counters["rejected"] > 2 * len(trained["actions"])
+    assert link.counters["unanswered"] == 0 and all(s["status"] == "accepted" for s in steps_of(log))
 
 
 def test_one_byte_i2c_retries_a_bounded_number_of_times_then_stops(trained):

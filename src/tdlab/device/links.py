@@ -208,13 +208,25 @@ class I2CLink(FramedLink):
         self._bus_call("block write", self._bus.write_i2c_block_data, self.address, body[0], list(body[1:]))
 
     def _answers(self, deadline: float):
-        message = self._smbus.i2c_msg.read(self.address, frames.I2C_REPLY_SIZE)
-        self._bus_call("read", self._bus.i2c_rdwr, message)
-        try:
-            yield frames.unpack_i2c_reply(bytes(list(message)))
-        except frames.FrameError:
-            self.counters["rejected"] += 1
-            time.sleep(max(0.0, deadline - time.monotonic()))
+        """Read the robot's reply until it answers this request or the deadline passes.
+
+        The firmware handles a body in ``loop()``, not in the I²C callback, so
+        the first read may still return the previous reply (an answer to an
+        older seq, skipped by the caller) or nothing yet (zeros, refused here);
+        poll every millisecond.
+        """
+        while True:
+            message = self._smbus.i2c_msg.read(self.address, frames.I2C_REPLY_SIZE)
+            self._bus_call("read", self._bus.i2c_rdwr, message)
+            data = bytes(list(message))
+            if any(data):
+                try:
+                    yield frames.unpack_i2c_reply(data)
+                except frames.FrameError:
+                    self.counters["rejected"] += 1
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.001)
 
     def close(self) -> None:
         try:
