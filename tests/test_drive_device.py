@@ -458,3 +458,20 @@ def test_the_documented_frame_example():
     wire = bytes([frames.DELIMITER]) + frames.encode(frames.COMMAND, 258, frames.command_payload(1, 100))
     assert wire.hex(" ") == "00 06 01 01 01 02 01 04 64 a1 ea 00"
     assert wire.hex(" ") in (Path(__file__).resolve().parents[1] / "docs" / "robot-hardware.md").read_text()
+
+
+def test_a_pose_feed_that_falls_silent_ends_in_a_safe_stop(trained, tmp_path):
+    feed = tmp_path / "pose.jsonl"
+    feed.write_text('{"x": 700, "y": 500, "heading": 0}\n')  # one pose, then the tracker dies
+    config = tmp_path / "robot.json"
+    config.write_text(json.dumps({"pose": {"source": "external", "external": str(feed), "max_age_ms": 30}}))
+    log = tmp_path / "steps.jsonl"
+    status = device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "50", "--config", str(config),
+                                "--log", str(log)])
+    assert status == device_drive.POSE == 7
+    steps, summary = steps_of(log), summary_of(log)
+    assert steps[0]["action"] == trained["actions"][0] and steps[0]["pose"] == [700, 500, 0]
+    held = [s for s in steps if s["pose"] is None]
+    assert len(held) == 2 and all(s["code"] == 5 and s["action"] is None for s in held)  # the 3rd ends the drive
+    assert summary["outcome"] == "pose-lost" and summary["fault_kinds"] == {"pose": 3}
+    assert summary["stop_acknowledged"]
