@@ -316,8 +316,7 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         link.close()
         log.close()
     s = outcome.summary
-    print("{}: {} after {} steps ({}); {} faulty steps; mean period {} ms; stop {}".format(
-        outcome.name, outcome.detail, s["steps"], "exit {}".format(outcome.status), s["faults"],
-        s["mean_period_ms"], "acknowledged" if s["stop_acknowledged"] else "sent, not acknowledged"),
-        file=sys.stderr)
+    print("{}: {} (exit {}); {} steps, {} faulty; mean period {} ms; stop {}".format(
+        outcome.name, outcome.detail, outcome.status, s["steps"], s["faults"], s["mean_period_ms"],
+        "acknowledged" if s["stop_acknowledged"] else "sent, not acknowledged"), file=sys.stderr)
     return outcome.status
