@@ -383,12 +383,32 @@ def mock_factory():
 
 @pytest.mark.filterwarnings("ignore::gpiozero.exc.PWMSoftwareFallback", "ignore::gpiozero.exc.DistanceSensorNoEcho")
 def test_ultrasonic_sensors_and_whiskers_on_mock_pins(mock_factory):
-    from gpiozero.pins.mock import MockTriggerPin
+    from gpiozero.pins.mock import MockPin, MockTriggerPin
+
+    class ExactEchoPin(MockPin):
+        """An echo pin whose edges carry the times its trigger meant, not when a loaded machine got there."""
+
+        next_ticks = None
+
+        def _change_state(self, value):
+            changed = super()._change_state(value)
+            if changed and self.next_ticks is not None:
+                self._last_change = self.next_ticks
+            return changed
+
+    class ExactTriggerPin(MockTriggerPin):
+        def _echo(self):
+            time.sleep(0.001)
+            t = time.monotonic()
+            self.echo_pin.next_ticks = t
+            self.echo_pin.drive_high()
+            self.echo_pin.next_ticks = t + self.echo_time
+            self.echo_pin.drive_low()
 
     factory, gpiozero = mock_factory
-    # Sensor 1 echoes after 10 ms (1.716 m at 343.26 m/s), sensor 2 never echoes (its trigger drives nothing).
-    echo = factory.pin(24)
-    factory.pin(23, pin_class=MockTriggerPin, echo_pin=echo, echo_time=0.010)
+    # Sensor 1 echoes for 10 ms (1.7163 m at 343.26 m/s), sensor 2 never echoes (its trigger drives nothing).
+    echo = factory.pin(24, pin_class=ExactEchoPin)
+    factory.pin(23, pin_class=ExactTriggerPin, echo_pin=echo, echo_time=0.010)
     sensors = GpioSensors([(23, 24), (27, 22)], [17, 26], max_distance_m=4.0, units_per_metre=100, ray_range=300,
                           max_age_ms=1000, pin_factory=factory, gpiozero=gpiozero)
     try:
@@ -398,7 +418,7 @@ def test_ultrasonic_sensors_and_whiskers_on_mock_pins(mock_factory):
             if sensed.rays[0] is not None and sensed.faults[1] == "no echo":
                 break
             time.sleep(0.05)
-        assert sensed.rays[0] == pytest.approx(171.6, abs=40)  # mock echoes are timed by sleep(): loose
+        assert sensed.rays[0] == pytest.approx(0.010 * 343.26 / 2 * 100, abs=1e-6)  # metres × 100 units/m
         assert sensed.rays[1] is None and sensed.faults[1] == "no echo"
         assert sensed.whiskers == [False, False] and not sensed.contact
         factory.pin(26).drive_low()  # the right whisker closes to ground
@@ -475,3 +495,28 @@ def test_a_pose_feed_that_falls_silent_ends_in_a_safe_stop(trained, tmp_path):
     assert len(held) == 2 and all(s["code"] == 5 and s["action"] is None for s in held)  # the 3rd ends the drive
     assert summary["outcome"] == "pose-lost" and summary["fault_kinds"] == {"pose": 3}
     assert summary["stop_acknowledged"]
+
+
+class BootingSim(SimLink):
+    """The sim robot that ignores everything for its first ``boot_s`` seconds (an Uno reset by the port opening)."""
+
+    def __init__(self, config, boot_s):
+        super().__init__(config)
+        self.awake_at = time.monotonic() + boot_s
+
+    def _send(self, body):
+        if time.monotonic() >= self.awake_at:
+            super()._send(body)
+
+
+def test_the_drive_waits_for_a_booting_robot_then_gives_up_with_a_link_failure():
+    config = RobotConfig()
+    link = BootingSim(config, boot_s=0.4)
+    waited = link.wait_ready(3000)
+    assert 400 <= waited < 3000 and link.counters["unanswered"] == 0 and link.counters["startup_ms"] == waited
+    assert link.sense().acked_seq == (link.seq - 1) & 0xFFFF
+    never = BootingSim(config, boot_s=1e9)
+    started = time.monotonic()
+    with pytest.raises(LinkError, match="config.link.startup_ms"):
+        never.wait_ready(300)
+    assert 0.3 <= time.monotonic() - started < 3

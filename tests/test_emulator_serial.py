@@ -190,13 +190,18 @@ def test_a_stuck_sensor_ends_in_a_safe_stop(trained, tmp_path):
 
 
 def test_emulator_refuses_bad_options(tmp_path):
-    for options, message in ((["--fault", "melt:3"], "--fault melt:3"), (["--fault", "corrupt:2"], "probability"),
-                             (["--start", "1,2"], "--start 1,2"), (["--start", "5,5,0"], "touches a wall")):
-        result = subprocess.run([sys.executable, "-m", "tdlab.cli", "emulate-robot", *options], capture_output=True,
-                                text=True, timeout=STARTUP_TIMEOUT)
-        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+    from typer.testing import CliRunner
+
+    from tdlab.cli import app
+
     existing = tmp_path / "taken.jsonl"
     existing.write_text("mine\n")
-    result = subprocess.run([sys.executable, "-m", "tdlab.cli", "emulate-robot", "--log", str(existing)],
-                            capture_output=True, text=True, timeout=STARTUP_TIMEOUT)
-    assert result.returncode == 2 and "exists" in result.stderr and existing.read_text() == "mine\n"
+    for options, message in ((["--fault", "melt:3"], "--fault melt:3"), (["--fault", "corrupt:2"], "probability"),
+                             (["--fault", "silent-after:x"], "a count N"), (["--start", "1,2"], "--start 1,2"),
+                             (["--start", "5,5,0"], "touches a wall"), (["--rays", "0,up"], "--rays"),
+                             (["--map", str(tmp_path / "nowhere.yaml")], "--map"),
+                             (["--log", str(existing)], "exists")):
+        result = CliRunner().invoke(app, ["emulate-robot", *options])
+        assert result.exit_code == 2, (options, result.output)
+        assert message in result.output and "Traceback" not in result.output, (options, result.output)
+    assert existing.read_text() == "mine\n"

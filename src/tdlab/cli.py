@@ -315,6 +315,8 @@ def emulate_robot(
 
     try:
         fault_settings = parse_faults(faults)
+        if map_file is not None and not map_file.is_file():
+            raise UserError(f"--map {map_file}: no map file there")
         pose = parse_start(start) if start is not None else None
         try:
             angles = [float(a) for a in rays.split(",")]

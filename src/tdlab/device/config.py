@@ -38,6 +38,7 @@ on the thesis arena.  Units: arena units (the policy's px), degrees, ms.
       retries: 3                  # ... this many times, then stop safely (exit 5)
       watchdog_ms: 500            # the firmware's watchdog; retries must fit inside it
       ttl_ms: null                # a command's time-to-live (default: twice the loop period)
+      startup_ms: 3000            # wait this long for the robot's first answer (an Uno reboots when its port opens)
       i2c_mode: byte              # byte: the thesis' one-byte codes; framed: frames with crc
 """
 
@@ -69,7 +70,8 @@ def _defaults() -> dict:
                     "gpio": {"ultrasonic": [{"trigger": 23, "echo": 24}, {"trigger": 27, "echo": 22},
                                             {"trigger": 5, "echo": 6}],
                              "max_distance_m": 4.0, "whiskers": [17, 26]}},
-        "link": {"ack_timeout_ms": 50, "retries": 3, "watchdog_ms": 500, "ttl_ms": None, "i2c_mode": "byte"},
+        "link": {"ack_timeout_ms": 50, "retries": 3, "watchdog_ms": 500, "ttl_ms": None, "i2c_mode": "byte",
+                 "startup_ms": 3000},
     }
 
 
@@ -239,6 +241,7 @@ class RobotConfig:
                                                              self.watchdog_ms))
         self.ttl_ms = None if k["ttl_ms"] is None else _integer(k["ttl_ms"], "config.link.ttl_ms", 1, 0xFFFF)
         self.i2c_mode = _choice(k["i2c_mode"], "config.link.i2c_mode", I2C_MODES)
+        self.startup_ms = _number(k["startup_ms"], "config.link.startup_ms", minimum=0)
 
     def check_policy(self, policy) -> None:
         """Refuse a configuration that does not fit the policy (rays, action names)."""

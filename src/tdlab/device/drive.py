@@ -30,6 +30,7 @@ input, 3 collision (a whisker closed), 4 ``--steps`` used up, 5 link failure,
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -240,6 +241,15 @@ class _Parser(argparse.ArgumentParser):
         raise _ArgumentError(message)
 
 
+def _close_all(sensors, pose, link, log) -> None:
+    """Close what was opened before the drive could start; a link gets the stop code first."""
+    for part in (sensors, pose, link, log):
+        if part is not None:
+            if part is link:
+                part.stop()
+            part.close()
+
+
 def main(argv=None, prog: str = "runtime.py drive") -> int:
     """The ``drive`` command; returns the exit status (bad input: one line on stderr, status 2)."""
     parser = build_parser(prog)
@@ -271,6 +281,8 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         period_ms = 1000.0 / rate
         if args.map is not None and kind != "sim":
             raise ConfigError("--map: only the sim robot has a map (got --robot {})".format(args.robot))
+        if args.map is not None and not os.path.isfile(args.map):
+            raise ConfigError("--map {}: no map file there".format(args.map))
         if kind == "i2c" and config.i2c_mode == "byte" and config.sensor_source == "link":
             raise ConfigError("config.sensors.source: link needs readings from the robot, which the one-byte I2C "
                               "mode cannot send; use sensors.source: gpio or link.i2c_mode: framed")
@@ -297,17 +309,17 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
             pose = ExternalPose(config.pose_path, config.pose_max_age_ms or period_ms)
         else:
             pose = DeadReckoning(config.start, config.moves)
+        if kind != "i2c" or config.i2c_mode == "framed":  # one-byte I²C has no answers to wait for
+            link.wait_ready(config.startup_ms)
     except (ConfigError, PolicyError, MissingPackage, ValueError, PoseError) as exc:
-        for part in (sensors, pose, link, log):
-            if part is not None:
-                if part is link:
-                    part.stop()
-                part.close()
+        _close_all(sensors, pose, link, log)
         print("error: {}".format(exc), file=sys.stderr)
         return BAD_INPUT
     except LinkError as exc:
         if log is not None:
-            log.close()
+            log.write({"summary": {"steps": 0, "outcome": "link-failure", "exit_status": LINK, "detail": str(exc),
+                                   "stop_sent": link is not None}})
+        _close_all(sensors, pose, link, log)
         print("error: {}".format(exc), file=sys.stderr)
         return LINK
     try:

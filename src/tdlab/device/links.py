@@ -91,6 +91,27 @@ class FramedLink:
     def sense(self) -> frames.Readings:
         return frames.parse_readings(self._exchange(frames.SENSE, b"", frames.READINGS).payload)
 
+    def wait_ready(self, timeout_ms: float) -> float:
+        """Send SENSE until the robot answers, for up to ``timeout_ms``; returns how long it took (ms).
+
+        An Arduino Uno resets when its USB serial port is opened and needs
+        about 1.6 s to boot, so the first requests go unanswered.  The tries
+        made while waiting are not counted as the drive's.
+        """
+        started = time.monotonic()
+        while True:
+            try:
+                self.sense()
+                break
+            except LinkError:
+                if (time.monotonic() - started) * 1000.0 >= timeout_ms:
+                    raise LinkError("the robot did not answer within {:g} ms of opening the link "
+                                    "(config.link.startup_ms)".format(timeout_ms)) from None
+        waited = round((time.monotonic() - started) * 1000.0, 3)
+        self.counters = dict.fromkeys(self.counters, 0)
+        self.counters["startup_ms"] = waited
+        return waited
+
     def stop(self) -> bool:
         """Send the stop code (ttl 0); True if the robot acknowledged it.  Never raises."""
         try:
