@@ -71,25 +71,22 @@ static void on_i2c_request(void) {
     Wire.write(out, 32); /* padded with 0x00 after the crc */
 }
 
+/* Give one servo its pulse width (TDLAB_PULSE_DETACHED: detach); `current` remembers what it has. */
+static void apply_servo(Servo &servo, uint8_t pin, uint16_t &current, uint16_t pulse_us) {
+    if (pulse_us == TDLAB_PULSE_DETACHED) {
+        if (current) servo.detach();
+    } else {
+        if (!current) servo.attach(pin);
+        if (current != pulse_us) servo.writeMicroseconds(pulse_us);
+    }
+    current = pulse_us;
+}
+
 static void apply_servos(void) {
     uint16_t l, r;
     tdlab_robot_pulses(&robot, &l, &r);
-    if (l == TDLAB_PULSE_DETACHED) {
-        if (attached_left) left_servo.detach();
-        attached_left = 0;
-    } else {
-        if (!attached_left) left_servo.attach(LEFT_SERVO_PIN);
-        if (attached_left != l) left_servo.writeMicroseconds(l);
-        attached_left = l;
-    }
-    if (r == TDLAB_PULSE_DETACHED) {
-        if (attached_right) right_servo.detach();
-        attached_right = 0;
-    } else {
-        if (!attached_right) right_servo.attach(RIGHT_SERVO_PIN);
-        if (attached_right != r) right_servo.writeMicroseconds(r);
-        attached_right = r;
-    }
+    apply_servo(left_servo, LEFT_SERVO_PIN, attached_left, l);
+    apply_servo(right_servo, RIGHT_SERVO_PIN, attached_right, r);
 }
 
 static void read_sensors(uint32_t now) {
