@@ -90,7 +90,7 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
     ttl_ms = config.ttl_ms or max(1, min(0xFFFF, int(round(2000.0 * period))))
     log = log or StepLog(None)
     names = policy.action_names
-    started = time.monotonic()
+    started, started_at = time.monotonic(), time.time()
     fault_counts, faulty_steps, consecutive = {}, 0, 0
     last_fault_kind = None
     periods, step, last_answer = [], 0, started
@@ -191,7 +191,7 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
         "steps": step, "outcome": outcome.name, "exit_status": outcome.status, "detail": outcome.detail,
         "faults": faulty_steps, "fault_kinds": fault_counts,
         "mean_period_ms": round(1000.0 * sum(periods) / len(periods), 3) if periods else None,
-        "rate_hz": rate, "ttl_ms": ttl_ms, "duration_s": round(ended - started, 3),
+        "rate_hz": rate, "ttl_ms": ttl_ms, "started_at": round(started_at, 3), "duration_s": round(ended - started, 3),
         "since_last_answer_ms": round((ended - last_answer) * 1000.0, 3),
         "stop_sent": True, "stop_acknowledged": stop_acknowledged,
         "pose": [round(v, 6) for v in pose.current()] if pose.source == "dead_reckoning" else None,

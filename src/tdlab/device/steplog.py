@@ -9,7 +9,7 @@ Each step line::
 (``t`` in seconds since the drive started; ``observation``, ``state`` and
 ``action`` are null on a faulty step, whose ``code`` is the hold code.)  The
 last line is ``{"summary": {"steps": …, "outcome": …, "exit_status": …,
-"faults": …, "mean_period_ms": …, …}}``.  A log file that exists is refused
+"faults": …, "mean_period_ms": …, "started_at": <Unix time>, …}}``.  A log file that exists is refused
 before the drive starts; nothing is overwritten.
 """
 
