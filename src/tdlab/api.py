@@ -5,6 +5,8 @@
 >>> results.summary            # one row per configuration
 >>> results.save("runs/lab7")  # config.yaml, episodes.parquet, summary.csv, plots/
 
+>>> tdlab.run("lab7-linear-cartpole", executor="ray", address="auto", out="runs/lab7", resume=True)
+
 The CLI (``tdlab run``) is a thin layer over :func:`prepare` and :func:`execute`.
 """
 
@@ -18,8 +20,9 @@ from typing import Any, Callable
 import numba
 import numpy as np
 
-from tdlab.engine import Engine, build_agents, simulate
+from tdlab.engine import Engine, build_agents
 from tdlab.engine.agents import Agent
+from tdlab.executors import ExecutorOptions, Status, run_population
 from tdlab.experiment.config import Study
 from tdlab.experiment.study import Configuration, apply_overrides, expand, read_study
 from tdlab.results.results import Results
@@ -35,6 +38,7 @@ class Prepared:
     configurations: list[Configuration]
     agents: list[Agent]
     compiled: list[bool]
+    engine: str = "auto"
 
     @property
     def total_episodes(self) -> int:
@@ -51,13 +55,23 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
     raw = apply_overrides(read_study(study), {**overrides, **(set or {})})
     validated, configurations = expand(raw)
     agents, compiled = build_agents(configurations, engine)
-    return Prepared(raw, validated, configurations, agents, compiled)
+    return Prepared(raw, validated, configurations, agents, compiled, engine)
 
 
-def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None) -> Results:
-    """Run a prepared study and gather its :class:`Results`."""
+def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
+            executor: ExecutorOptions | None = None, out: str | Path | None = None, resume: bool = False,
+            status: Status | None = None) -> Results:
+    """Run a prepared study and gather its :class:`Results`.
+
+    ``executor`` says where the agents run (default: this process, see
+    :mod:`tdlab.executors`).  With ``out`` (the run folder to be written), the
+    finished work is kept in ``out`` as it goes, and ``resume`` continues from
+    the work kept there by an interrupted run (see :mod:`tdlab.executors.resume`).
+    """
     start = time.perf_counter()
-    log = simulate(prepared.agents, prepared.compiled, progress)
+    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume,
+                             prepared.engine)
+    log = outcome.log
     seconds = time.perf_counter() - start
     agents = agents_table(prepared.agents, prepared.configurations, log)
     episodes = episodes_table(prepared.agents, prepared.configurations, log)
@@ -82,7 +96,8 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "configurations": len(prepared.configurations),
         "agent_steps": int(log.steps),
         "seconds": round(seconds, 3),
-        "agent_steps_per_second": round(log.steps / seconds, 1) if seconds > 0 else None,
+        "agent_steps_per_second": round(outcome.steps_this_run / seconds, 1) if seconds > 0 else None,
+        "executor": outcome.provenance,
         "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }
     return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned,
@@ -90,6 +105,32 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
 
 
 def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[str, Any] | None = None,
-        progress: Callable[[int, int], None] | None = None, **overrides: Any) -> Results:
-    """Run a study (a preset name, a YAML path, a mapping or a :class:`Study`) and return its results."""
-    return execute(prepare(study, engine=engine, set=set, **overrides), progress)
+        progress: Callable[[int, int], None] | None = None, executor: str = "local", address: str | None = None,
+        shards: int | None = None, cpus_per_shard: int | None = None, max_retries: int = 3,
+        out: str | Path | None = None, resume: bool = False, force: bool = False, plots: bool = True,
+        checkpoint_every: float = 60.0, **overrides: Any) -> Results:
+    """Run a study (a preset name, a YAML path, a mapping or a :class:`Study`) and return its results.
+
+    ``executor="ray"`` runs the population as ``shards`` Ray tasks of
+    ``cpus_per_shard`` CPUs each, on the cluster at ``address`` (``"auto"``,
+    ``"ray://host:10001"``) or on a Ray started on this machine; the results are
+    the same as ``executor="local"``'s.  With ``out`` the run folder is written
+    there at the end (``force`` replaces a non-empty one) and finished work is
+    kept in it as the run goes (the local engine every ``checkpoint_every``
+    seconds, Ray per finished shard); ``resume=True`` continues the run an
+    interrupted call left in ``out``.
+    """
+    options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
+    if out is not None:
+        from tdlab.results import rundir
+
+        rundir.check_target(out, force=force, resume=resume)
+    elif resume:
+        from tdlab.errors import UserError
+
+        raise UserError("resume: needs out, the folder of the interrupted run")
+    results = execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options, out=out,
+                      resume=resume)
+    if out is not None:
+        results.save(out, force=True, plots=plots)
+    return results

@@ -23,7 +23,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from tdlab.errors import UserError
+from tdlab.errors import RunFailed, UserError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Value-based RL studies (tabular and linear Q-learning) run as compiled populations.")
@@ -31,6 +31,7 @@ console = Console(stderr=True, soft_wrap=True)
 out = Console()
 
 EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 1
 
 
 def _fail(message: str) -> None:
@@ -98,13 +99,23 @@ def run(
     force: bool = typer.Option(False, "--force", help="Replace a non-empty --out folder."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Threads of the compiled engine (default: all cores)."),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the figures into DIR/plots."),
+    executor: str = typer.Option("local", "--executor", help="local (this process) or ray (Ray tasks, see docs/cluster.md)."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or ray://HOST:PORT "
+                                          "(default: start Ray on this machine)."),
+    shards: Optional[int] = typer.Option(None, "--shards", help="Ray: shards of the population (default 4 per CPU slot)."),
+    cpus_per_shard: Optional[int] = typer.Option(None, "--cpus-per-shard", help="Ray: CPUs (numba threads) per shard."),
+    max_retries: int = typer.Option(3, "--max-retries", help="Ray: retries of a shard whose worker died."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the interrupted run kept in --out."),
+    checkpoint_every: float = typer.Option(60.0, "--checkpoint-every", help="Local engine: seconds between checkpoints."),
 ) -> None:
     """Run a study: every configuration × seed, then write the run folder and print the summary."""
     from tdlab.api import execute, prepare
+    from tdlab.executors import ExecutorOptions
     from tdlab.experiment.study import parse_assignment
     from tdlab.results import rundir
 
     try:
+        options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
         overrides = dict(parse_assignment(a) for a in assignments)
         if seeds is not None:
             overrides["seeds"] = seeds
@@ -118,14 +129,15 @@ def run(
             numba.set_num_threads(threads)
         prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
         target = out_dir if out_dir is not None else Path("runs") / prepared.study.name
-        rundir.check_target(target, force)
+        rundir.check_target(target, force, resume)
     except UserError as exc:
         _fail(str(exc))
         return
 
     n_agents = len(prepared.agents)
     console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
-                  f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)")
+                  f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine"
+                  f"{', on Ray' if options.kind == 'ray' else ''})")
     started = time.perf_counter()
     steps = [0]
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -139,12 +151,21 @@ def run(
                 elapsed = max(time.perf_counter() - started, 1e-9)
                 bar.update(task, advance=done, rate=f"{steps[0] / elapsed:,.0f} agent-steps/s")
 
-            results = execute(prepared, progress)
+            def status(text: str) -> None:
+                bar.update(task, description=f"training ({text})")
+
+            results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status)
         with console.status("writing the run folder and figures"):
-            results.save(target, force=force, plots=plots)
+            # The target was checked above: empty, or holding only this run's kept work.
+            results.save(target, force=True, plots=plots)
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: no run folder was written[/]")
+        _mention_kept_work(target)
         raise typer.Exit(130)
+    except RunFailed as exc:
+        console.print(f"[bold red]run failed:[/] {exc}", highlight=False)
+        console.print("no run folder was written", highlight=False)
+        raise typer.Exit(EXIT_RUN_FAILED)
     except UserError as exc:
         _fail(str(exc))
         return
@@ -154,6 +175,14 @@ def run(
     out.print(f"run folder: {target}")
     if plots:
         out.print(f"figures:    {target / rundir.PLOTS_DIR}")
+
+
+def _mention_kept_work(target: Path) -> None:
+    from tdlab.results import rundir
+
+    if (target / rundir.KEPT_DIR).is_dir():
+        console.print(f"the finished work is kept in {target / rundir.KEPT_DIR}; continue with the same command "
+                      "and --resume", highlight=False)
 
 
 @app.command()

@@ -9,3 +9,7 @@ prints that message and exits with status 2, without a traceback.
 
 class UserError(ValueError):
     """Bad input from the user: a message that names the key and the value."""
+
+
+class RunFailed(RuntimeError):
+    """A run that could not finish (a shard failed for good): the message names what failed and what was kept."""

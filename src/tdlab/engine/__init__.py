@@ -8,15 +8,14 @@ returns the agents (with their learned state) and an :class:`EpisodeLog`.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import Literal
 
 import gymnasium as gym
-import numpy as np
 
 from tdlab.engine.agents import Agent, EpisodeLog, make_agent
-from tdlab.engine.compiled_runner import Progress, run_compiled
-from tdlab.engine.python_runner import make_env, run_agent_python
+from tdlab.engine.compiled_runner import Progress
+from tdlab.engine.population import log_width, run_agents
+from tdlab.engine.python_runner import make_env
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.errors import UserError
 from tdlab.experiment.config import BinsFeatures, DiscreteFeatures
@@ -93,17 +92,11 @@ def build_agents(configurations: list[Configuration], engine: Engine = "auto") -
 
 
 def simulate(agents: list[Agent], compiled: list[bool], progress: Progress | None = None) -> EpisodeLog:
-    """Run every agent (training, then the greedy test phase) and log their episodes."""
-    width = max(a.study.episodes + a.study.test_episodes for a in agents)
-    log = EpisodeLog.empty(len(agents), width)
-    groups: dict[tuple, list[int]] = defaultdict(list)
-    for agent, on_kernel in zip(agents, compiled):
-        if on_kernel:
-            signature = (agent.study.env.id, agent.study.features.kind, agent.w.shape, agent.unit_W.shape, agent.obs_dim)
-            groups[signature].append(agent.index)
-    for signature, rows in groups.items():
-        run_compiled([agents[r] for r in rows], COMPILED_ENVS[signature[0]], log, np.array(rows), progress)
-    for agent, on_kernel in zip(agents, compiled):
-        if not on_kernel:
-            run_agent_python(agent, log, agent.index, progress)
+    """Run every agent (training, then the greedy test phase) and log their episodes.
+
+    Row ``k`` of the log is ``agents[k]`` (see :func:`tdlab.engine.population.run_agents`,
+    which also starts agents from kept episodes and keeps checkpoints).
+    """
+    log = EpisodeLog.empty(len(agents), log_width(agents))
+    run_agents(agents, compiled, log, progress=progress)
     return log

@@ -2,12 +2,15 @@
 
 The kernel runs a chunk of episodes for the whole group and returns to Python,
 which updates the progress bar and lets Ctrl-C through; the learned state lives
-in arrays, so chunking does not change any result.
+in arrays, so chunking does not change any result.  For the same reason a group
+can start at any chunk boundary from a kept state (``first_episode``: a resumed
+run), and a :class:`Checkpoint` can copy the state out between two chunks.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from contextlib import AbstractContextManager
+from typing import Callable, Protocol
 
 import numba
 import numpy as np
@@ -23,13 +26,32 @@ from tdlab.learners.td import RULE_CODE
 Progress = Callable[[int, int], None]
 
 
+class Checkpoint(Protocol):
+    """Asked between two chunks whether to keep the state, and told where the group stands."""
+
+    def due(self) -> bool:
+        """Whether the state should be kept now (the copy into the agents and the log costs time)."""
+
+    def save(self, next_episode: int) -> None:
+        """Keep the state: every agent has run its episodes before ``next_episode``."""
+
+
 def _stack(arrays: list[np.ndarray], dtype=np.float64) -> np.ndarray:
     return np.ascontiguousarray(np.stack(arrays), dtype=dtype)
 
 
 def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: np.ndarray,
-                 progress: Progress | None = None, chunks: int = 50) -> None:
-    """Train and test ``agents`` (one signature) on kernel ``env``; fill ``log`` rows ``rows``."""
+                 progress: Progress | None = None, chunks: int = 50, first_episode: int = 0,
+                 checkpoint: Checkpoint | None = None,
+                 compile_lock: Callable[[], AbstractContextManager] | None = None) -> None:
+    """Train and test ``agents`` (one signature) on kernel ``env``; fill ``log`` rows ``rows``.
+
+    The agents start at episode ``first_episode`` from their own ``w`` and
+    ``rng`` and from what ``log`` already holds for them (a resumed run; 0 and
+    an empty log for a fresh one).  Before the first chunk, ``compile_lock``
+    (if given) is held while the kernel compiles or loads for these array types,
+    so that processes sharing a numba cache compile each kernel once.
+    """
     studies = [a.study for a in agents]
     first = studies[0]
     n = len(agents)
@@ -72,20 +94,19 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     rng = _stack([a.rng for a in agents], dtype=np.uint64)
 
     total = int((n_train + n_test).max())
-    ret = np.full((n, total), np.nan)
-    length = np.zeros((n, total), dtype=np.int64)
-    eps_out = np.full((n, total), np.nan)
+    # What the log holds for these agents: nothing yet for a fresh run, the kept episodes for a resumed one.
+    ret = np.ascontiguousarray(log.returns[rows, :total])
+    length = np.ascontiguousarray(log.lengths[rows, :total])
+    eps_out = np.ascontiguousarray(log.epsilons[rows, :total])
     stats_out = np.full((n, total, len(env.stats)), np.nan)
-    diverged_at = np.full(n, -1, dtype=np.int64)
+    for j, name in enumerate(env.stats):
+        if name in log.stats:
+            stats_out[:, :, j] = log.stats[name][rows, :total]
+    diverged_at = log.diverged_at[rows].copy()
     step = max(1, -(-total // chunks))
     order = kernel.interleaved_order(n, numba.get_num_threads())
-    # Chunk boundaries include every snapshot moment, so a snapshot is taken between chunks.
-    due = {e for a in agents for _, e in a.study.snapshot_moments()}
-    bounds = sorted(set(range(0, total, step)) | {e for e in due if e < total} | {total})
-    for start, stop in zip(bounds[:-1], bounds[1:]):
-        if start in due:
-            for k, agent in enumerate(agents):
-                agent.take_snapshots(start, w[k])
+
+    def run_chunk(start: int, stop: int) -> None:
         kernel.run_population(
             start, stop, n_train, n_test, max_steps,
             env.kind, env_params, obs_dim,
@@ -93,18 +114,38 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
             learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params,
             w, rng, ret, length, eps_out, stats_out, diverged_at, order,
         )  # fmt: skip
+
+    def store() -> None:
+        """Copy the group's state into its agents and its log rows."""
+        for k, agent in enumerate(agents):
+            agent.w[...] = w[k]
+            agent.rng[...] = rng[k]
+        log.returns[rows, :total] = ret
+        log.lengths[rows, :total] = length
+        log.epsilons[rows, :total] = eps_out
+        log.diverged_at[rows] = diverged_at
+        for j, name in enumerate(env.stats):
+            log.stat(name)[rows, :total] = stats_out[:, :, j]
+
+    if compile_lock is not None:
+        with compile_lock():
+            run_chunk(first_episode, first_episode)  # no episode runs: only compiles (or loads) the kernel
+    # Chunk boundaries include every snapshot moment, so a snapshot is taken between chunks.
+    due = {e for a in agents for _, e in a.study.snapshot_moments()}
+    bounds = sorted({e for e in range(0, total, step) if e > first_episode}
+                    | {e for e in due if first_episode < e < total} | {first_episode, total})
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        if start in due:
+            for k, agent in enumerate(agents):
+                agent.take_snapshots(start, w[k])
+        run_chunk(start, stop)
         if progress is not None:
             finished = np.clip(np.minimum(stop, n_train + n_test) - start, 0, None)
             progress(int(finished.sum()), int(length[:, start:stop].sum()))
-    for k, agent in enumerate(agents):
-        agent.w[...] = w[k]
-        agent.rng[...] = rng[k]
+        if checkpoint is not None and stop < total and checkpoint.due():
+            store()
+            checkpoint.save(stop)
+    store()
+    for agent in agents:
         agent.take_snapshots(total)  # a study without test episodes: "end" is after the last chunk
-    width = log.returns.shape[1]
-    log.returns[rows, :total] = ret[:, :width]
-    log.lengths[rows, :total] = length[:, :width]
-    log.epsilons[rows, :total] = eps_out[:, :width]
-    log.diverged_at[rows] = diverged_at
-    for j, name in enumerate(env.stats):
-        log.stat(name)[rows, :total] = stats_out[:, :width, j]
-    log.steps += int(length.sum())
+    log.steps += int(length[:, first_episode:].sum())

@@ -9,6 +9,9 @@ pickle), ``snapshots.npz`` (the Q-tables at the study's snapshot moments, if any
 Everything is written into a hidden sibling folder first and renamed into
 place at the end, so an interrupted run never leaves a folder that looks
 complete, and an existing non-empty folder is only replaced with ``force``.
+While a run is under way its finished work is kept in ``KEPT_DIR`` inside the
+folder (see :mod:`tdlab.executors.resume`); such a folder is continued with
+``resume`` and is not a run folder.
 """
 
 from __future__ import annotations
@@ -31,16 +34,41 @@ LEARNED_FILE = "learned.npz"
 SNAPSHOTS_FILE = "snapshots.npz"
 RUN_FILE = "run.json"
 PLOTS_DIR = "plots"
+#: The hidden folder of an unfinished run's kept work, inside its output folder.
+KEPT_DIR = ".tdlab-resume"
 
 
-def check_target(directory: str | Path, force: bool = False) -> Path:
-    """Refuse a target that exists and is not an empty folder, unless ``force``."""
+def holds_kept_work(directory: str | Path) -> bool:
+    """Whether a folder holds the kept work of an unfinished run."""
+    return (Path(directory) / KEPT_DIR).is_dir()
+
+
+def check_target(directory: str | Path, force: bool = False, resume: bool = False) -> Path:
+    """Refuse a target that exists and is not an empty folder, unless ``force``.
+
+    With ``resume`` the target may (and should) hold an unfinished run's kept
+    work; without it, such a folder is refused (unless ``force``) so that the
+    kept work is not thrown away by mistake.
+    """
     path = Path(directory)
+    if force and resume:
+        raise UserError("--resume and --force: choose one (continue the kept work, or replace the folder)")
     if path.exists() and not path.is_dir():
         raise UserError(f"--out {path}: exists and is not a folder")
-    if path.is_dir() and any(path.iterdir()) and not force:
-        raise UserError(f"--out {path}: the folder is not empty; choose another or pass --force to replace it")
-    return path
+    if not path.is_dir() or not any(path.iterdir()):
+        return path
+    if resume:
+        if holds_kept_work(path):
+            return path
+        if is_run_folder(path):
+            raise UserError(f"--resume: {path} is a finished run folder; there is nothing to resume")
+        raise UserError(f"--resume: {path} holds no kept work of a tdlab run (no {KEPT_DIR}/ in it)")
+    if force:
+        return path
+    if holds_kept_work(path):
+        raise UserError(f"--out {path}: holds the kept work of an unfinished run; pass --resume to continue it, "
+                        "or --force to discard it")
+    raise UserError(f"--out {path}: the folder is not empty; choose another or pass --force to replace it")
 
 
 @contextmanager
@@ -83,6 +111,9 @@ def is_run_folder(directory: str | Path) -> bool:
 
 def require_run_folder(directory: str | Path) -> Path:
     path = Path(directory)
+    if holds_kept_work(path) and not is_run_folder(path):
+        raise UserError(f"{path}: an unfinished run (its kept work is in {KEPT_DIR}/); finish it with "
+                        f"`tdlab run STUDY --out {path} --resume`")
     if not is_run_folder(path):
         raise UserError(f"{path}: not a tdlab run folder (needs {CONFIG_FILE}, {EPISODES_FILE}, {AGENTS_FILE}, {RUN_FILE})")
     return path

@@ -1,0 +1,126 @@
+"""Executors: where a study's population runs.
+
+- ``local`` (the default): the whole population in this process, on every
+  core (:mod:`tdlab.executors.local`);
+- ``ray``: contiguous shards of the population, each one task on a Ray
+  cluster running the same compiled engine (:mod:`tdlab.executors.ray_executor`).
+
+Both give the same results to the bit: every agent's randomness derives from
+its global index, never from the shard or the thread that runs it.  Both keep
+finished work as they go when they know the output folder, and resume from it
+(:mod:`tdlab.executors.resume`).
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from tdlab.engine.agents import EpisodeLog
+from tdlab.engine.compiled_runner import Progress
+from tdlab.engine.population import log_width
+from tdlab.errors import UserError
+
+EXECUTORS = ("local", "ray")
+#: Default seconds between two checkpoints of the local engine.
+CHECKPOINT_EVERY = 60.0
+#: Default retries of a shard whose worker or node died.
+MAX_RETRIES = 3
+
+#: Status line callback (``"3/8 shards done"``).
+Status = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class ExecutorOptions:
+    """How to run a population; validated on construction (a UserError names the bad option)."""
+
+    kind: str = "local"
+    address: str | None = None
+    shards: int | None = None
+    cpus_per_shard: int | None = None
+    max_retries: int = MAX_RETRIES
+    checkpoint_every: float = CHECKPOINT_EVERY
+
+    def __post_init__(self) -> None:
+        if self.kind not in EXECUTORS:
+            raise UserError(f"--executor: must be one of {', '.join(EXECUTORS)} (got {self.kind!r})")
+        if self.kind == "local":
+            for name, value in (("--address", self.address), ("--shards", self.shards),
+                                ("--cpus-per-shard", self.cpus_per_shard)):
+                if value is not None:
+                    raise UserError(f"{name}: only with --executor ray (got {value!r} with --executor local)")
+        if self.shards is not None and self.shards < 1:
+            raise UserError(f"--shards: needs at least 1 (got {self.shards})")
+        if self.cpus_per_shard is not None and self.cpus_per_shard < 1:
+            raise UserError(f"--cpus-per-shard: needs at least 1 (got {self.cpus_per_shard})")
+        if self.max_retries < 0:
+            raise UserError(f"--max-retries: must be 0 or more (got {self.max_retries})")
+        if not self.checkpoint_every >= 0:
+            raise UserError(f"--checkpoint-every: must be 0 or more seconds (got {self.checkpoint_every})")
+        if self.kind == "ray":
+            require_ray()
+
+
+def require_ray():
+    """The ``ray`` module, or a UserError saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--executor ray: Ray is not installed; install it with pip install 'tdlab[ray]'") from None
+    return ray
+
+
+@dataclass
+class Outcome:
+    """A finished population: its log, and how it ran (for ``run.json``)."""
+
+    log: EpisodeLog
+    provenance: dict[str, Any]
+    steps_this_run: int
+
+
+def run_population(prepared, options: ExecutorOptions, progress: Progress | None = None,
+                   status: Status | None = None, out_dir: str | Path | None = None, resume: bool = False,
+                   engine: str = "auto") -> Outcome:
+    """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it."""
+    from tdlab.executors.resume import KeptWork, run_identity
+
+    agents, compiled = prepared.agents, prepared.compiled
+    log = EpisodeLog.empty(len(agents), log_width(agents))
+    next_episode = np.zeros(len(agents), dtype=np.int64)
+    kept = None
+    resumed: dict[str, Any] | None = None
+    if out_dir is not None:
+        kept = KeptWork(out_dir, prepared.raw,
+                        run_identity(prepared.study.seeds, prepared.study.seed, len(agents), engine))
+        if not resume and kept.folder.exists():
+            shutil.rmtree(kept.folder)  # kept work of another run, discarded with --force
+        if resume and kept.exists():
+            kept.check()
+            restored = kept.restore(agents, log, next_episode)
+            resumed = {"agents": restored.agents, "finished_agents": restored.finished,
+                       "episodes": restored.episodes, "agent_steps": restored.steps}
+            if progress is not None and restored.episodes:
+                progress(restored.episodes, 0)
+    kept_steps = int(log.lengths.sum())
+    start = time.perf_counter()
+    if options.kind == "ray":
+        from tdlab.executors.ray_executor import run_ray
+
+        provenance = run_ray(agents, compiled, log, next_episode, options, progress, status, kept)
+    else:
+        from tdlab.executors.local import run_local
+
+        provenance = run_local(agents, compiled, log, next_episode, options, progress, kept)
+    provenance["seconds"] = round(time.perf_counter() - start, 3)
+    if resumed is not None:
+        provenance["resumed"] = resumed
+    # Every agent-step is one recorded step of one episode (a diverging episode is not recorded).
+    log.steps = int(log.lengths.sum())
+    return Outcome(log=log, provenance=provenance, steps_this_run=log.steps - kept_steps)

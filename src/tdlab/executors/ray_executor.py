@@ -1,0 +1,189 @@
+"""The Ray executor: shards of the population as Ray tasks, merged by global agent index.
+
+The driver (this process) cuts the agents that are left to run into
+contiguous shards of about equal estimated cost (:mod:`tdlab.executors.shards`),
+submits one task per shard asking for ``cpus_per_shard`` CPUs (the task sets
+numba's threads to what it got), and merges each finished shard into the
+study's log by global agent index, in whatever order the shards finish; each
+finished shard is also kept on disk, so a resumed run does not run it again.
+
+Faults: a shard whose worker process or node dies is retried by Ray, at most
+``max_retries`` times; a shard that raises, or dies once more, fails the run
+with a :class:`~tdlab.errors.RunFailed` naming the shard and its agents, and
+no run folder is written.  Ctrl-C (KeyboardInterrupt) cancels every task that
+has not finished.  Without an address tdlab starts a Ray instance on this
+machine (all its CPUs) and shuts it down at the end; with ``auto`` or
+``ray://…`` it joins that cluster; a Ray already initialised in this process
+(a notebook, the tests) is used as it is.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+import numpy as np
+
+from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.engine.compiled_runner import Progress
+from tdlab.errors import RunFailed, UserError
+from tdlab.executors.shard_task import ProgressBoard, ShardInput, ShardOutput, run_shard
+from tdlab.executors.shards import Shard, plan_shards
+
+#: Shards per CPU slot when ``--shards`` is not given: the scheduler evens out the cost
+#: estimate's misses, and more finished shards are kept along the way.
+SHARDS_PER_SLOT = 4
+#: Seconds between two looks at the tasks' progress.
+POLL_SECONDS = 0.25
+
+
+@contextmanager
+def ray_session(address: str | None) -> Iterator[Any]:
+    """Ray, initialised for this run: joined at ``address``, or started here and shut down after."""
+    import ray
+
+    if ray.is_initialized():
+        yield ray
+        return
+    quiet = dict(logging_level=logging.ERROR, log_to_driver=False)
+    try:
+        if address:
+            ray.init(address=address, **quiet)
+        else:
+            ray.init(include_dashboard=False, **quiet)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = f"--address {address}" if address else "--executor ray"
+        raise UserError(f"{where}: cannot start or join a Ray cluster ({exc})".replace("\n", " ")) from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def cluster_cpus(ray) -> tuple[int, int]:
+    """(CPUs of the whole cluster, CPUs of its largest node)."""
+    per_node = [int(node["Resources"].get("CPU", 0)) for node in ray.nodes() if node.get("Alive")]
+    return max(1, sum(per_node)), max([1, *per_node])
+
+
+def shard_layout(n_agents: int, total_cpus: int, node_cpus: int, shards: int | None,
+                 cpus_per_shard: int | None) -> tuple[int, int]:
+    """(number of shards, CPUs per shard) from what was asked and what the cluster has."""
+    if cpus_per_shard is not None and cpus_per_shard > node_cpus:
+        raise UserError(f"--cpus-per-shard: {cpus_per_shard} is more than the largest node has ({node_cpus}); "
+                        "no task could ever be scheduled")
+    if shards is None:
+        cpus = cpus_per_shard or 1
+        shards = SHARDS_PER_SLOT * max(1, total_cpus // cpus)
+    else:
+        cpus = cpus_per_shard or max(1, min(node_cpus, total_cpus // shards))
+    return max(1, min(shards, n_agents)), cpus
+
+
+def _describe(shard: Shard, agents: list[Agent], n_shards: int) -> str:
+    first, last = agents[int(shard.rows[0])].configuration, agents[int(shard.rows[-1])].configuration
+    if first.index == last.index:
+        configurations = f"configuration {first.index} '{first.label}'"
+    else:
+        configurations = f"configurations {first.index}–{last.index} ('{first.label}' … '{last.label}')"
+    return f"shard {shard.number + 1} of {n_shards} ({shard.describe()}: {configurations})"
+
+
+def _failure_cause(ray, exc: BaseException, max_retries: int) -> str:
+    """What went wrong in a task, in one line."""
+    if isinstance(exc, ray.exceptions.RayTaskError):
+        cause = exc.cause if getattr(exc, "cause", None) is not None else exc
+        text = str(cause).strip().splitlines()
+        return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
+    if isinstance(exc, (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                        ray.exceptions.ObjectLostError, ray.exceptions.OwnerDiedError)):
+        return f"its worker died and was retried {max_retries} times ({type(exc).__name__})"
+    if isinstance(exc, ray.exceptions.TaskCancelledError):
+        return "its task was cancelled"
+    return f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+
+
+def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_episode: np.ndarray, options,
+            progress: Progress | None = None, status=None, kept=None) -> dict[str, Any]:
+    """Run the agents left to run as Ray tasks; fill ``log`` and the agents; return the provenance."""
+    import tdlab
+    from tdlab.executors.resume import KeptWork, source_fingerprint
+
+    source = source_fingerprint()
+    with ray_session(options.address) as ray:
+        total_cpus, node_cpus = cluster_cpus(ray)
+        left = int(sum(next_episode[k] < a.study.episodes + a.study.test_episodes for k, a in enumerate(agents)))
+        n_shards, cpus = shard_layout(max(left, 1), total_cpus, node_cpus, options.shards, options.cpus_per_shard)
+        plan = plan_shards(agents, compiled, next_episode, n_shards)
+        provenance: dict[str, Any] = {
+            "executor": "ray", "ray": ray.__version__, "address": options.address,
+            "cluster_cpus": total_cpus, "cpus_per_shard": cpus, "max_retries": options.max_retries,
+            "shards": [], "nodes": [],
+        }
+        if not plan:
+            return provenance
+        task = ray.remote(run_shard).options(num_cpus=cpus, max_retries=options.max_retries, retry_exceptions=False)
+        board = ray.remote(ProgressBoard).options(num_cpus=0).remote()
+        pending: dict[Any, Shard] = {}
+        for shard in plan:
+            rows = shard.rows
+            shard_log = EpisodeLog(returns=log.returns[rows], lengths=log.lengths[rows], epsilons=log.epsilons[rows],
+                                   diverged_at=log.diverged_at[rows],
+                                   stats={name: values[rows] for name, values in log.stats.items()})
+            payload = ShardInput(shard.number, [agents[k] for k in rows], [compiled[k] for k in rows], shard_log,
+                                 next_episode[rows].copy(), tdlab.__version__, source)
+            pending[task.remote(payload, board)] = shard
+        shown: dict[int, tuple[int, int]] = {}
+
+        def show(number: int, episodes: int, steps: int) -> None:
+            old_episodes, old_steps = shown.get(number, (0, 0))
+            if progress is not None and (episodes, steps) != (old_episodes, old_steps):
+                progress(episodes - old_episodes, steps - old_steps)
+            shown[number] = (episodes, steps)
+
+        finished: list[ShardOutput] = []
+        try:
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_SECONDS)
+                try:
+                    for number, (episodes, steps) in ray.get(board.read.remote(), timeout=5).items():
+                        if number not in {f.number for f in finished}:
+                            show(number, episodes, steps)
+                except (ray.exceptions.RayError, TimeoutError):
+                    pass  # progress is a courtesy; the results do not depend on it
+                for ref in ready:
+                    shard = pending.pop(ref)
+                    try:
+                        output: ShardOutput = ray.get(ref)
+                    except ray.exceptions.RayError as exc:
+                        kept_note = (f"; {len(finished)} finished shard(s) are kept in {kept.folder}, "
+                                     "run again with --resume after fixing the cause" if kept and finished else "")
+                        raise RunFailed(f"{_describe(shard, agents, len(plan))} failed: "
+                                        f"{_failure_cause(ray, exc, options.max_retries)}{kept_note}") from None
+                    output.state.restore(agents, log, next_episode)
+                    if kept is not None:
+                        kept.keep(KeptWork.shard_piece_name(output.state), output.state)
+                    finished.append(output)
+                    show(output.number, output.episodes, output.steps)
+                    if status is not None:
+                        status(f"{len(finished)}/{len(plan)} shards done")
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+        finally:
+            ray.kill(board)
+        nodes: dict[str, dict[str, Any]] = {}
+        for output in sorted(finished, key=lambda o: o.number):
+            node = output.node
+            shard = plan[output.number]
+            provenance["shards"].append({"shard": output.number, "agents": [int(shard.agents[0]), int(shard.agents[-1])],
+                                         "n_agents": int(shard.agents.size), "estimated_cost": shard.cost,
+                                         "host": node.get("host"), "threads": node.get("threads"),
+                                         "seconds": round(output.seconds, 3), "agent_steps": output.steps})
+            nodes.setdefault(str(node.get("node_id") or node.get("host")),
+                             {k: node.get(k) for k in ("host", "ip", "cpu", "cpus", "python")})
+        provenance["nodes"] = list(nodes.values())
+        return provenance

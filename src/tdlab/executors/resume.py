@@ -1,0 +1,204 @@
+"""Keeping a long run's finished work as it goes, and resuming from it.
+
+While a run writes into ``OUT``, its finished work is kept in the hidden
+folder ``OUT/.tdlab-resume/`` (never in files a run folder has, so ``OUT`` is
+not mistaken for a finished run: ``tdlab plot OUT`` refuses it and says so):
+
+- ``manifest.json``: what the work belongs to: tdlab's version and a hash of
+  its source files, the seeds, the root seed, the number of agents, the engine
+  choice; ``study.yaml``: the resolved study (after ``--set`` and the other
+  overrides);
+- one ``.npz`` file per piece of work, each a
+  :class:`~tdlab.engine.state.PopulationState`: ``local.npz`` for the local
+  engine (the whole population at the end of its last kept block of episodes,
+  rewritten at most every ``checkpoint_every`` seconds), and
+  ``agents-FIRST-LAST.npz`` for each finished Ray shard.
+
+``tdlab run … --resume`` checks that the manifest and the study match the run
+asked for (refusing, and naming the first difference, otherwise), restores
+every agent from the most advanced piece that holds it, and runs the rest.  An
+agent's future depends only on its kept state, so the resumed run ends with the
+same run folder as an uninterrupted one.  The folder is removed with the rest
+of ``OUT``'s old content when the run folder is written.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.engine.state import PopulationState
+from tdlab.errors import UserError
+from tdlab.results.rundir import KEPT_DIR
+
+MANIFEST_FILE = "manifest.json"
+STUDY_FILE = "study.yaml"
+LOCAL_PIECE = "local.npz"
+FORMAT = 1
+
+
+def source_fingerprint() -> str:
+    """The hash of tdlab's source files (the one its numba cache is keyed by)."""
+    import tdlab
+    from tdlab._compile_cache import source_fingerprint as fingerprint
+
+    return fingerprint(Path(tdlab.__file__).resolve().parent)
+
+
+def run_identity(study_seeds: int, root_seed: int, n_agents: int, engine: str) -> dict[str, Any]:
+    """What a run's results depend on besides the study mapping itself."""
+    from tdlab import __version__
+
+    return {"format": FORMAT, "tdlab": __version__, "source": source_fingerprint(), "seeds": study_seeds,
+            "seed": root_seed, "agents": n_agents, "engine": engine}
+
+
+def _normalised(raw: dict) -> dict:
+    """The study as it reads back from YAML (tuples become lists, and so on)."""
+    return yaml.safe_load(yaml.safe_dump(raw, sort_keys=True, allow_unicode=True)) or {}
+
+
+def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(data, dict) and data:
+        flat: dict[str, Any] = {}
+        for key, value in data.items():
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        return flat
+    return {prefix[:-1]: data}
+
+
+def first_difference(kept: dict, now: dict) -> str | None:
+    """``'learner.alpha (kept 0.01, now 0.02)'`` for the first dotted key whose values differ, else None."""
+    a, b = _flatten(kept), _flatten(now)
+    for key in sorted(set(a) | set(b)):
+        if key in ("seeds", "seed"):
+            continue  # compared on their validated values, with their own message
+        if a.get(key, "(not set)") != b.get(key, "(not set)"):
+            return f"{key} (kept {a.get(key, 'not set')!r}, now {b.get(key, 'not set')!r})"
+    return None
+
+
+@dataclass
+class Restored:
+    """What a resume took from the kept work."""
+
+    agents: int  # agents restored with some of their episodes
+    finished: int  # of which had run all their episodes
+    episodes: int  # agent-episodes kept
+    steps: int  # agent-steps kept
+
+
+class KeptWork:
+    """The kept work of a run writing into ``out_dir``."""
+
+    def __init__(self, out_dir: str | Path, raw: dict, identity: dict[str, Any]):
+        self.folder = Path(out_dir) / KEPT_DIR
+        self.study = _normalised(raw)
+        self.identity = identity
+        self._manifest_written = False
+
+    def exists(self) -> bool:
+        return (self.folder / MANIFEST_FILE).is_file()
+
+    # ---------------------------------------------------------------- checking
+    def check(self) -> None:
+        """Refuse (UserError) kept work that belongs to another study, tdlab or seeds."""
+        try:
+            kept = json.loads((self.folder / MANIFEST_FILE).read_text())
+            kept_study = yaml.safe_load((self.folder / STUDY_FILE).read_text()) or {}
+        except (OSError, ValueError, yaml.YAMLError) as exc:
+            raise UserError(f"--resume: the kept work in {self.folder} is unreadable ({exc}); "
+                            "pass --force instead of --resume to start over") from None
+        now = self.identity
+        where = f"--resume: the kept work in {self.folder}"
+        if kept.get("format") != FORMAT:
+            raise UserError(f"{where} has format {kept.get('format')!r}, this tdlab reads {FORMAT}")
+        if kept.get("tdlab") != now["tdlab"]:
+            raise UserError(f"{where} was made by tdlab {kept.get('tdlab')}, this is tdlab {now['tdlab']}: "
+                            "results would differ; use the same tdlab, or --force to start over")
+        if kept.get("source") != now["source"]:
+            raise UserError(f"{where} was made by tdlab source {kept.get('source')}, this one is {now['source']} "
+                            "(tdlab's files changed): results could differ; use the same tdlab, or --force to start over")
+        for key, what in (("seeds", "seeds per configuration"), ("seed", "root seed"),
+                          ("agents", "agents"), ("engine", "engine")):
+            if kept.get(key) != now[key]:
+                raise UserError(f"{where} has {key}={kept.get(key)!r} ({what}), this run asks for "
+                                f"{key}={now[key]!r}; run with the same {key}, or --force to start over")
+        difference = first_difference(kept_study, self.study)
+        if difference:
+            raise UserError(f"{where} is of another study: {difference}; run the same study, "
+                            "or --force to start over")
+
+    # ---------------------------------------------------------------- writing
+    def _write_manifest(self) -> None:
+        if self._manifest_written:
+            return
+        self.folder.mkdir(parents=True, exist_ok=True)
+        (self.folder / STUDY_FILE).write_text(yaml.safe_dump(self.study, sort_keys=True, allow_unicode=True))
+        manifest = self.folder / MANIFEST_FILE
+        temporary = manifest.with_name(f".{manifest.name}.writing")
+        temporary.write_text(json.dumps({**self.identity, "written": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                                     time.gmtime())}, indent=2))
+        temporary.replace(manifest)
+        self._manifest_written = True
+
+    def keep(self, name: str, state: PopulationState) -> None:
+        """Keep a piece of finished work (atomically)."""
+        self._write_manifest()
+        state.write(self.folder / name)
+
+    @staticmethod
+    def shard_piece_name(state: PopulationState) -> str:
+        return f"agents-{int(state.agents[0]):07d}-{int(state.agents[-1]):07d}.npz"
+
+    # ---------------------------------------------------------------- reading
+    def pieces(self) -> list[Path]:
+        return sorted(p for p in self.folder.glob("*.npz") if not p.name.startswith("."))
+
+    def restore(self, agents: list[Agent], log: EpisodeLog, next_episode: np.ndarray) -> Restored:
+        """Put every kept agent back (from its most advanced piece); ``next_episode`` is updated."""
+        totals = np.array([a.study.episodes + a.study.test_episodes for a in agents], dtype=np.int64)
+        best = np.zeros(len(agents), dtype=np.int64)  # how far the restored state of each agent goes
+        for path in self.pieces():
+            try:
+                state = PopulationState.read(path)
+            except (OSError, ValueError, KeyError) as exc:
+                raise UserError(f"--resume: kept file {path} is damaged ({exc}); delete it to run its agents again")
+            if state.agents.size and (state.agents.min() < 0 or state.agents.max() >= len(agents)):
+                raise UserError(f"--resume: kept file {path} holds agents this study does not have")
+            reach = np.where(state.diverged_at >= 0, totals[state.agents], state.next_episode)
+            better = reach > best[state.agents]
+            if better.any():
+                state.subset(better).restore(agents, log, next_episode)
+                best[state.agents[better]] = reach[better]
+        restored = best > 0
+        return Restored(agents=int(restored.sum()), finished=int((best >= totals).sum()),
+                        episodes=int(np.minimum(next_episode, totals)[restored].sum()),
+                        steps=int(log.lengths[restored].sum()))
+
+
+class LocalCheckpoint:
+    """Keeps the local engine's whole population, at most every ``every`` seconds (see ``run_agents``)."""
+
+    def __init__(self, kept: KeptWork, agents: list[Agent], log: EpisodeLog, every: float):
+        self.kept, self.agents, self.log, self.every = kept, agents, log, every
+        self.last = time.monotonic()
+        self.saves = 0
+
+    def due(self) -> bool:
+        return time.monotonic() - self.last >= self.every
+
+    def save(self, next_episode: np.ndarray) -> None:
+        # Agents at episode 0 are kept as nothing: a fresh build gives them back (a python-path
+        # agent that is half-way has changed its weights but must start again from 0).
+        started = np.flatnonzero(next_episode > 0)
+        self.kept.keep(LOCAL_PIECE, PopulationState.capture(self.agents, self.log, next_episode, started))
+        self.last = time.monotonic()
+        self.saves += 1

@@ -1,0 +1,157 @@
+"""What one Ray task does: run one shard of agents with the local engine.
+
+This module is imported by Ray's worker processes (on any node), so it needs
+only tdlab and, for the task's own bookkeeping, Ray.  The task
+
+1. refuses to run if the node's tdlab is not the driver's (another version or
+   other source files would give other numbers);
+2. sets numba's thread count to the CPUs Ray gave the task;
+3. holds a per-node file lock while the kernels compile or load, so that the
+   tasks starting together on a fresh node compile each kernel once and the
+   others load it from numba's cache;
+4. runs its agents (each from the episode it stands at) into a log of its
+   own, reporting progress to the driver's :class:`ProgressBoard`, and sends
+   back their :class:`~tdlab.engine.state.PopulationState`.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import socket
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.engine.population import run_agents
+from tdlab.engine.state import PopulationState
+
+
+@dataclass
+class ShardInput:
+    """Everything a task needs: its agents (with their state), their log rows and where each stands."""
+
+    number: int
+    agents: list[Agent]
+    compiled: list[bool]
+    log: EpisodeLog
+    start: np.ndarray
+    tdlab_version: str
+    source: str
+
+
+@dataclass
+class ShardOutput:
+    """A finished shard: its agents' state and where and how it ran."""
+
+    number: int
+    state: PopulationState
+    episodes: int  # agent-episodes this task ran
+    steps: int  # agent-steps this task ran
+    seconds: float
+    node: dict[str, Any] = field(default_factory=dict)
+
+
+def cpu_name() -> str:
+    """The CPU's model name as the OS tells it (``/proc/cpuinfo`` on Linux)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def node_facts() -> dict[str, Any]:
+    """This node as ``run.json`` records it."""
+    try:
+        import ray
+
+        node_id = ray.get_runtime_context().get_node_id()
+        ip = ray.util.get_node_ip_address()
+    except Exception:  # not inside Ray (a direct call)
+        node_id, ip = None, None
+    return {"node_id": node_id, "host": socket.gethostname(), "ip": ip, "cpu": cpu_name(),
+            "cpus": os.cpu_count(), "python": platform.python_version()}
+
+
+@contextmanager
+def compile_lock() -> Iterator[None]:
+    """A lock beside numba's cache folder (one per node and tdlab source)."""
+    import numba
+    from filelock import FileLock
+
+    folder = Path(numba.config.CACHE_DIR or Path.home() / ".cache" / "tdlab")
+    folder.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(folder / "compile.lock")):
+        yield
+
+
+def task_cpus() -> int:
+    """CPUs Ray assigned to the running task (1 outside Ray)."""
+    try:
+        import ray
+
+        return max(1, int(ray.get_runtime_context().get_assigned_resources().get("CPU", 1)))
+    except Exception:
+        return 1
+
+
+def make_writable(shard: ShardInput) -> None:
+    """Own copies of the arrays that the run changes (Ray hands them over read-only, zero-copy)."""
+    for agent in shard.agents:
+        agent.w = np.array(agent.w)
+        agent.rng = np.array(agent.rng)
+        agent.snapshots = {label: np.array(w) for label, w in agent.snapshots.items()}
+    log = shard.log
+    log.returns, log.lengths, log.epsilons = np.array(log.returns), np.array(log.lengths), np.array(log.epsilons)
+    log.diverged_at = np.array(log.diverged_at)
+    log.stats = {name: np.array(values) for name, values in log.stats.items()}
+
+
+def run_shard(shard: ShardInput, board=None) -> ShardOutput:
+    """Run one shard to its end (the body of the Ray task)."""
+    import numba
+
+    import tdlab
+    from tdlab.executors.resume import source_fingerprint
+
+    here = source_fingerprint()
+    if tdlab.__version__ != shard.tdlab_version or here != shard.source:
+        raise RuntimeError(f"node {socket.gethostname()} runs tdlab {tdlab.__version__} (source {here}), the driver "
+                           f"tdlab {shard.tdlab_version} (source {shard.source}): install the same tdlab on every node")
+    numba.set_num_threads(min(task_cpus(), numba.config.NUMBA_NUM_THREADS))
+    make_writable(shard)
+    done = [0, 0]
+
+    def progress(episodes: int, steps: int) -> None:
+        done[0] += episodes
+        done[1] += steps
+        if board is not None:
+            board.report.remote(shard.number, done[0], done[1])
+
+    start = time.perf_counter()
+    next_episode = run_agents(shard.agents, shard.compiled, shard.log, shard.start, progress, compile_lock=compile_lock)
+    seconds = time.perf_counter() - start
+    node = {**node_facts(), "threads": numba.get_num_threads()}
+    return ShardOutput(shard.number, PopulationState.capture(shard.agents, shard.log, next_episode), done[0], done[1],
+                       seconds, node)
+
+
+class ProgressBoard:
+    """A Ray actor the tasks report to: each shard's agent-episodes and agent-steps so far."""
+
+    def __init__(self) -> None:
+        self.latest: dict[int, tuple[int, int]] = {}
+
+    def report(self, shard: int, episodes: int, steps: int) -> None:
+        self.latest[shard] = (episodes, steps)
+
+    def read(self) -> dict[int, tuple[int, int]]:
+        return dict(self.latest)
