@@ -28,3 +28,21 @@ def tiny_linear_study(**changes) -> dict:
 @pytest.fixture
 def tiny_study() -> dict:
     return tiny_linear_study()
+
+
+@pytest.fixture(scope="session")
+def ray_instance():
+    """One real local Ray instance (2 CPUs) for the whole session, shut down at its end.
+
+    tdlab's Ray executor uses a Ray that is already initialised as it is, so
+    every Ray test shares this one instead of starting its own.
+    """
+    import logging
+
+    import ray  # installed by the test extra
+
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()

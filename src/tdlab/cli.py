@@ -20,6 +20,7 @@ from typing import List, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -35,7 +36,7 @@ EXIT_RUN_FAILED = 1
 
 
 def _fail(message: str) -> None:
-    console.print(f"[bold red]error:[/] {message}", highlight=False, markup=True)
+    console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, markup=True)
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
@@ -163,7 +164,7 @@ def run(
         _mention_kept_work(target)
         raise typer.Exit(130)
     except RunFailed as exc:
-        console.print(f"[bold red]run failed:[/] {exc}", highlight=False)
+        console.print(f"[bold red]run failed:[/] {escape(str(exc))}", highlight=False)
         console.print("no run folder was written", highlight=False)
         raise typer.Exit(EXIT_RUN_FAILED)
     except UserError as exc:
@@ -181,8 +182,8 @@ def _mention_kept_work(target: Path) -> None:
     from tdlab.results import rundir
 
     if (target / rundir.KEPT_DIR).is_dir():
-        console.print(f"the finished work is kept in {target / rundir.KEPT_DIR}; continue with the same command "
-                      "and --resume", highlight=False)
+        console.print(f"the finished work is kept in {escape(str(target / rundir.KEPT_DIR))}; continue with the "
+                      "same command and --resume", highlight=False)
 
 
 @app.command()

@@ -10,7 +10,9 @@ finished shard is also kept on disk, so a resumed run does not run it again.
 Faults: a shard whose worker process or node dies is retried by Ray, at most
 ``max_retries`` times; a shard that raises, or dies once more, fails the run
 with a :class:`~tdlab.errors.RunFailed` naming the shard and its agents, and
-no run folder is written.  Ctrl-C (KeyboardInterrupt) cancels every task that
+no run folder is written.  The other shards run on to their end first and are
+kept, so that after fixing the cause ``--resume`` runs only what failed (a
+week-long sweep does not lose its other shards to one bad configuration).  Ctrl-C (KeyboardInterrupt) cancels every task that
 has not finished.  Without an address tdlab starts a Ray instance on this
 machine (all its CPUs) and shuts it down at the end; with ``auto`` or
 ``ray://…`` it joins that cluster; a Ray already initialised in this process
@@ -144,6 +146,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
             shown[number] = (episodes, steps)
 
         finished: list[ShardOutput] = []
+        failures: list[str] = []
         try:
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_SECONDS)
@@ -158,23 +161,30 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
                     try:
                         output: ShardOutput = ray.get(ref)
                     except ray.exceptions.RayError as exc:
-                        kept_note = (f"; {len(finished)} finished shard(s) are kept in {kept.folder}, "
-                                     "run again with --resume after fixing the cause" if kept and finished else "")
-                        raise RunFailed(f"{_describe(shard, agents, len(plan))} failed: "
-                                        f"{_failure_cause(ray, exc, options.max_retries)}{kept_note}") from None
+                        failures.append(f"{_describe(shard, agents, len(plan))} failed: "
+                                        f"{_failure_cause(ray, exc, options.max_retries)}")
+                        if status is not None:
+                            status(f"{len(finished)}/{len(plan)} shards done, {len(failures)} failed")
+                        continue
                     output.state.restore(agents, log, next_episode)
                     if kept is not None:
                         kept.keep(KeptWork.shard_piece_name(output.state), output.state)
                     finished.append(output)
                     show(output.number, output.episodes, output.steps)
                     if status is not None:
-                        status(f"{len(finished)}/{len(plan)} shards done")
+                        status(f"{len(finished)}/{len(plan)} shards done"
+                               + (f", {len(failures)} failed" if failures else ""))
         except BaseException:
             for ref in pending:
                 ray.cancel(ref, force=True)
             raise
         finally:
             ray.kill(board)
+        if failures:
+            kept_note = (f"; the {len(finished)} finished shard(s) are kept in {kept.folder}: fix the cause and run "
+                         "again with --resume to run only what failed" if kept is not None and finished else "")
+            more = f" (and {len(failures) - 1} more shard(s) failed)" if len(failures) > 1 else ""
+            raise RunFailed(f"{failures[0]}{more}{kept_note}")
         nodes: dict[str, dict[str, Any]] = {}
         for output in sorted(finished, key=lambda o: o.number):
             node = output.node

@@ -77,9 +77,12 @@ def balanced_cuts(costs: np.ndarray, n_shards: int) -> list[np.ndarray]:
     total = cumulative[-1]
     cuts = [0]
     for j in range(1, n_shards):
-        # The first position whose running cost reaches j/n of the total, kept strictly increasing
-        # and leaving at least one agent for each shard still to come.
-        cut = int(np.searchsorted(cumulative, total * j / n_shards, side="left")) + 1
+        # Cut before or after the agent whose running cost crosses j/n of the total, whichever
+        # lands nearer; kept strictly increasing, leaving at least one agent for each shard to come.
+        target = total * j / n_shards
+        crossing = int(np.searchsorted(cumulative, target, side="left"))
+        before = cumulative[crossing - 1] if crossing > 0 else 0.0
+        cut = crossing if target - before < cumulative[crossing] - target else crossing + 1
         cut = min(max(cut, cuts[-1] + 1), n - (n_shards - j))
         cuts.append(cut)
     cuts.append(n)
