@@ -31,7 +31,7 @@ import numpy as np
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
 from tdlab.errors import RunFailed, UserError
-from tdlab.executors.shard_task import ProgressBoard, ShardInput, ShardOutput, run_shard
+from tdlab.executors.shard_task import ShardInput, ShardOutput, run_shard
 from tdlab.executors.shards import Shard, plan_shards
 
 #: Shards per CPU slot when ``--shards`` is not given: the scheduler evens out the cost
@@ -62,6 +62,28 @@ def ray_session(address: str | None) -> Iterator[Any]:
         yield ray
     finally:
         ray.shutdown()
+
+
+def progress_board_class() -> type:
+    """The class of the actor the tasks report progress to.
+
+    It is made here, not imported from a module, so that Ray ships it by value
+    and its actor process starts without importing tdlab (seconds saved).
+    """
+
+    class ProgressBoard:
+        """Each shard's agent-episodes and agent-steps so far (the latest report of its task)."""
+
+        def __init__(self) -> None:
+            self.latest: dict[int, tuple[int, int]] = {}
+
+        def report(self, shard: int, episodes: int, steps: int) -> None:
+            self.latest[shard] = (episodes, steps)
+
+        def read(self) -> dict[int, tuple[int, int]]:
+            return dict(self.latest)
+
+    return ProgressBoard
 
 
 def cluster_cpus(ray) -> tuple[int, int]:
@@ -127,7 +149,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
         if not plan:
             return provenance
         task = ray.remote(run_shard).options(num_cpus=cpus, max_retries=options.max_retries, retry_exceptions=False)
-        board = ray.remote(ProgressBoard).options(num_cpus=0).remote()
+        board = ray.remote(progress_board_class()).options(num_cpus=0).remote()
         pending: dict[Any, Shard] = {}
         for shard in plan:
             rows = shard.rows
@@ -147,15 +169,20 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
 
         finished: list[ShardOutput] = []
         failures: list[str] = []
+        reading = board.read.remote()
         try:
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_SECONDS)
-                try:
-                    for number, (episodes, steps) in ray.get(board.read.remote(), timeout=5).items():
-                        if number not in {f.number for f in finished}:
-                            show(number, episodes, steps)
-                except (ray.exceptions.RayError, TimeoutError):
-                    pass  # progress is a courtesy; the results do not depend on it
+                # Never wait for the board (it may still be starting): show what it has said when it has.
+                if ray.wait([reading], timeout=0)[0]:
+                    try:
+                        done = {f.number for f in finished}
+                        for number, (episodes, steps) in ray.get(reading).items():
+                            if number not in done:
+                                show(number, episodes, steps)
+                    except ray.exceptions.RayError:
+                        pass  # progress is a courtesy; the results do not depend on it
+                    reading = board.read.remote()
                 for ref in ready:
                     shard = pending.pop(ref)
                     try:

@@ -10,7 +10,7 @@ only tdlab and, for the task's own bookkeeping, Ray.  The task
    tasks starting together on a fresh node compile each kernel once and the
    others load it from numba's cache;
 4. runs its agents (each from the episode it stands at) into a log of its
-   own, reporting progress to the driver's :class:`ProgressBoard`, and sends
+   own, reporting progress to the driver's progress board, and sends
    back their :class:`~tdlab.engine.state.PopulationState`.
 """
 
@@ -142,16 +142,3 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
     node = {**node_facts(), "threads": numba.get_num_threads()}
     return ShardOutput(shard.number, PopulationState.capture(shard.agents, shard.log, next_episode), done[0], done[1],
                        seconds, node)
-
-
-class ProgressBoard:
-    """A Ray actor the tasks report to: each shard's agent-episodes and agent-steps so far."""
-
-    def __init__(self) -> None:
-        self.latest: dict[int, tuple[int, int]] = {}
-
-    def report(self, shard: int, episodes: int, steps: int) -> None:
-        self.latest[shard] = (episodes, steps)
-
-    def read(self) -> dict[int, tuple[int, int]]:
-        return dict(self.latest)
