@@ -188,5 +188,5 @@ def test_the_command_line_runs_on_ray_with_the_local_folder(ray_instance, local_
     result = CliRunner().invoke(app, ["run", str(study), "--out", str(out), "--executor", "ray", "--shards", "4"],
                                 env={"COLUMNS": "300"})
     assert result.exit_code == 0, result.output
-    assert "on Ray" in result.output and "4/4 shards done" in result.output
+    assert "on Ray" in result.output and "4/4 shards, 6/6 agents done" in result.output
     assert_same_run_folder(local_folders["linear"], out)

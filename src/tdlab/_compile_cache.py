@@ -26,12 +26,15 @@ def source_fingerprint(package_dir: Path) -> str:
     return digest.hexdigest()[:16]
 
 
+#: The fingerprint of the source files as this process imported them (resume and Ray workers compare it).
+SOURCE_FINGERPRINT = source_fingerprint(Path(__file__).resolve().parent)
+
+
 def configure() -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    fingerprint = source_fingerprint(Path(__file__).resolve().parent)
-    numba.config.CACHE_DIR = str(base / "tdlab" / f"numba-{numba.__version__}-{fingerprint}")
+    numba.config.CACHE_DIR = str(base / "tdlab" / f"numba-{numba.__version__}-{SOURCE_FINGERPRINT}")
 
 
 configure()

@@ -22,7 +22,7 @@ import numpy as np
 
 from tdlab.engine import Engine, build_agents
 from tdlab.engine.agents import Agent
-from tdlab.executors import ExecutorOptions, Status, run_population
+from tdlab.executors import CHECKPOINT_EVERY, MAX_RETRIES, ExecutorOptions, Status, run_population
 from tdlab.experiment.config import Study
 from tdlab.experiment.study import Configuration, apply_overrides, expand, read_study
 from tdlab.results.results import Results
@@ -106,9 +106,9 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
 
 def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[str, Any] | None = None,
         progress: Callable[[int, int], None] | None = None, executor: str = "local", address: str | None = None,
-        shards: int | None = None, cpus_per_shard: int | None = None, max_retries: int = 3,
+        shards: int | None = None, cpus_per_shard: int | None = None, max_retries: int = MAX_RETRIES,
         out: str | Path | None = None, resume: bool = False, force: bool = False, plots: bool = True,
-        checkpoint_every: float = 60.0, **overrides: Any) -> Results:
+        checkpoint_every: float = CHECKPOINT_EVERY, **overrides: Any) -> Results:
     """Run a study (a preset name, a YAML path, a mapping or a :class:`Study`) and return its results.
 
     ``executor="ray"`` runs the population as ``shards`` Ray tasks of

@@ -169,6 +169,13 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
 
         finished: list[ShardOutput] = []
         failures: list[str] = []
+        agents_before = len(agents) - left  # finished before this run (kept work)
+
+        def progress_line() -> str:
+            agents_done = agents_before + sum(len(f.state) for f in finished)
+            line = f"{len(finished)}/{len(plan)} shards, {agents_done}/{len(agents)} agents done"
+            return line + (f", {len(failures)} shard(s) failed" if failures else "")
+
         reading = board.read.remote()
         try:
             while pending:
@@ -191,7 +198,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
                         failures.append(f"{_describe(shard, agents, len(plan))} failed: "
                                         f"{_failure_cause(ray, exc, options.max_retries)}")
                         if status is not None:
-                            status(f"{len(finished)}/{len(plan)} shards done, {len(failures)} failed")
+                            status(progress_line())
                         continue
                     output.state.restore(agents, log, next_episode)
                     if kept is not None:
@@ -199,8 +206,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
                     finished.append(output)
                     show(output.number, output.episodes, output.steps)
                     if status is not None:
-                        status(f"{len(finished)}/{len(plan)} shards done"
-                               + (f", {len(failures)} failed" if failures else ""))
+                        status(progress_line())
         except BaseException:
             for ref in pending:
                 ray.cancel(ref, force=True)

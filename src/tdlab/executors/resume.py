@@ -45,11 +45,10 @@ FORMAT = 1
 
 
 def source_fingerprint() -> str:
-    """The hash of tdlab's source files (the one its numba cache is keyed by)."""
-    import tdlab
-    from tdlab._compile_cache import source_fingerprint as fingerprint
+    """The hash of tdlab's source files as this process imported them (the numba cache's key too)."""
+    from tdlab._compile_cache import SOURCE_FINGERPRINT
 
-    return fingerprint(Path(tdlab.__file__).resolve().parent)
+    return SOURCE_FINGERPRINT
 
 
 def run_identity(study_seeds: int, root_seed: int, n_agents: int, engine: str) -> dict[str, Any]:

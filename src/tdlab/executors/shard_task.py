@@ -30,6 +30,7 @@ import numpy as np
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.population import run_agents
 from tdlab.engine.state import PopulationState
+from tdlab.executors.resume import source_fingerprint
 
 
 @dataclass
@@ -120,7 +121,6 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
     import numba
 
     import tdlab
-    from tdlab.executors.resume import source_fingerprint
 
     here = source_fingerprint()
     if tdlab.__version__ != shard.tdlab_version or here != shard.source:
