@@ -55,17 +55,51 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def tree_cpu() -> dict[int, float] | None:
+    """CPU-seconds of this process and each of its descendants alive now (Ray's raylet, workers), from /proc."""
+    try:
+        stats = {}
+        for proc in Path("/proc").iterdir():
+            if proc.name.isdigit():
+                try:
+                    fields = (proc / "stat").read_text().rsplit(")", 1)[1].split()
+                except OSError:
+                    continue
+                # After the command: state, ppid, …; utime and stime are fields 14 and 15 of the line.
+                stats[int(proc.name)] = (int(fields[1]), int(fields[11]) + int(fields[12]))
+    except OSError:
+        return None
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _) in stats.items():
+        children.setdefault(ppid, []).append(pid)
+    tree, todo = {}, [os.getpid()]
+    while todo:
+        pid = todo.pop()
+        tree[pid] = stats.get(pid, (0, 0))[1] / os.sysconf("SC_CLK_TCK")
+        todo += children.get(pid, [])
+    return tree
+
+
+def tree_cpu_delta(before: dict[int, float] | None, after: dict[int, float] | None) -> float | None:
+    """CPU-seconds the tree used between two looks (a process that exited in between is not counted)."""
+    if before is None or after is None:
+        return None
+    return sum(max(0.0, cpu - before.get(pid, 0.0)) for pid, cpu in after.items())
+
+
 class Busy:
-    """Wall time and the machine's busy cores (all processes: the driver and Ray's workers) over a block."""
+    """Wall time, and the cores used by this run (this process and its Ray processes) and by others."""
 
     def __enter__(self):
-        self.wall, self.cpu = time.perf_counter(), machine_cpu_s()
+        self.wall, self.cpu, self.mine = time.perf_counter(), machine_cpu_s(), tree_cpu()
         return self
 
     def __exit__(self, *exc):
         self.wall = time.perf_counter() - self.wall
-        end = machine_cpu_s()
-        self.cores = None if end is None or self.cpu is None else (end - self.cpu) / self.wall
+        end, used = machine_cpu_s(), tree_cpu_delta(self.mine, tree_cpu())
+        self.cores = None if used is None else used / self.wall
+        busy = None if end is None or self.cpu is None else (end - self.cpu) / self.wall
+        self.other_cores = None if busy is None or self.cores is None else max(0.0, busy - self.cores)
         return False
 
 
@@ -79,8 +113,8 @@ def timed_population(raw: dict, repeat: int, **options) -> dict:
         prepared = prepare(raw)  # agents change as they learn: a fresh population each time
         with Busy() as block:
             outcome = run_population(prepared, ExecutorOptions(**options))
-        run = {"seconds": block.wall, "cores": block.cores, "steps": outcome.log.steps,
-               "provenance": outcome.provenance}
+        run = {"seconds": block.wall, "cores": block.cores, "other_cores": block.other_cores,
+               "steps": outcome.log.steps, "provenance": outcome.provenance}
         if best is None or run["seconds"] < best["seconds"]:
             best = run
     best["steps_per_s"] = best["steps"] / best["seconds"]
@@ -102,12 +136,19 @@ def ray_sweep(raw: dict, shard_counts: list[int], repeat: int, local_s: float) -
         executor = run["provenance"]
         rows.append({"shards": len(executor["shards"]), "cpus_per_shard": executor["cpus_per_shard"],
                      "seconds": run["seconds"], "steps_per_s": run["steps_per_s"], "cores": run["cores"],
+                     "other_cores": run["other_cores"],
                      "vs_local": run["seconds"] / local_s,
                      "task_seconds": [s["seconds"] for s in executor["shards"]]})
         print(f"  {rows[-1]['shards']:>4} shards x {rows[-1]['cpus_per_shard']} CPU: {run['seconds']:7.3f} s, "
               f"{run['steps_per_s']:>12,.0f} agent-steps/s, {run['seconds'] / local_s:5.2f}x the local time, "
-              f"machine busy {run['cores']:.2f} cores", flush=True)
+              f"{cores_line(run)}", flush=True)
     return rows
+
+
+def cores_line(run: dict) -> str:
+    other = run.get("other_cores")
+    flag = "  <- BUSY MACHINE" if other is not None and other > 0.2 else ""
+    return f"this run {run['cores']:.2f} cores, others {'n/a' if other is None else f'{other:.2f}'}{flag}"
 
 
 def per_shard_overhead(rows: list[dict]) -> float | None:
@@ -140,7 +181,7 @@ def main(argv=None) -> dict:
     print(f"warm-up (compile) {warm.wall:.2f} s")
     local = timed_population(raw, args.repeat, kind="local")
     print(f"local engine, {threads} threads: {local['seconds']:.3f} s, {local['steps_per_s']:,.0f} agent-steps/s "
-          f"({local['steps']:,} agent-steps), machine busy {local['cores']:.2f} cores")
+          f"({local['steps']:,} agent-steps), {cores_line(local)}")
 
     startup: dict = {}
     startup["init_s"] = ray_init(usable)
@@ -181,9 +222,10 @@ def main(argv=None) -> dict:
           f"{whole_ray.wall:.2f} s (+{whole_ray.wall - whole_local.wall:.2f} s: start, run, shut down Ray)")
     print(f"Ray shutdown {startup['shutdown_s']:.2f} s")
     load_after = os.getloadavg()
-    if max(load_before[0], load_after[0]) > usable + 0.5:
-        print(f"WARNING: load average {load_before[0]:.2f} -> {load_after[0]:.2f}: other processes were busy; "
-              "figures measured under contention are low")
+    others = [r["other_cores"] for r in [local, *sweep, *one_cpu] if r.get("other_cores") is not None]
+    if others and max(others) > 0.2:
+        print(f"WARNING: other processes used up to {max(others):.2f} cores during the measured runs (load average "
+              f"{load_before[0]:.2f} -> {load_after[0]:.2f}); figures measured under contention are low")
     result = {"started": started, "fingerprint": fingerprint, "ray": ray.__version__, "cpu": cpu_model(),
               "cores": usable, "threads": threads, "local": {k: v for k, v in local.items() if k != "provenance"},
               "startup": startup, "sweep": sweep, "per_shard_overhead_s": slope, "one_cpu": one_cpu,

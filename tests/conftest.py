@@ -38,11 +38,18 @@ def ray_instance():
     every Ray test shares this one instead of starting its own.
     """
     import logging
+    import shutil
+    import tempfile
 
     import ray  # installed by the test extra
 
-    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
+    # Ray's session files (sockets, logs) in a folder of our own, removed at the end; short, since
+    # a Unix socket's path must stay under ~100 characters.
+    temp_dir = tempfile.mkdtemp(prefix="tdlab-ray-")
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False,
+             _temp_dir=temp_dir)
     try:
         yield ray
     finally:
         ray.shutdown()
+        shutil.rmtree(temp_dir, ignore_errors=True)

@@ -190,3 +190,12 @@ def test_the_command_line_runs_on_ray_with_the_local_folder(ray_instance, local_
     assert result.exit_code == 0, result.output
     assert "on Ray" in result.output and "4/4 shards, 6/6 agents done" in result.output
     assert_same_run_folder(local_folders["linear"], out)
+
+
+def test_python_path_agents_run_on_ray_with_the_local_results(ray_instance, tmp_path):
+    """Agents of the python path (Gymnasium itself) run inside the shards too, with the same results."""
+    study = dict(tiny_linear_study(), episodes=8)
+    tdlab.run(study, engine="python", out=tmp_path / "local", plots=False)
+    results = tdlab.run(study, engine="python", executor="ray", shards=3, out=tmp_path / "ray", plots=False)
+    assert results.run["engine"] == ["python"]
+    assert_same_run_folder(tmp_path / "local", tmp_path / "ray")
