@@ -108,6 +108,8 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
                        "episodes": restored.episodes, "agent_steps": restored.steps}
             if progress is not None and restored.episodes:
                 progress(restored.episodes, 0)
+            if status is not None:
+                status(f"resumed {restored.agents} agents, {restored.finished} of them finished")
     kept_steps = int(log.lengths.sum())
     start = time.perf_counter()
     if options.kind == "ray":
