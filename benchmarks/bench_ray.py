@@ -13,6 +13,12 @@ One run measures and prints
 5. the whole ``tdlab.run(..., executor="ray")`` call when Ray is not running
    (it starts a local instance and shuts it down) against ``tdlab.run(...)``.
 
+The machine is shared, so each run also reports the cores used by this
+process and its Ray processes (from ``/proc``) and by everybody else, and the
+agent-steps per CPU-second of this run: that figure hardly moves when other
+processes take cores away, so it compares the executors on a busy machine
+(their overhead shows as fewer agent-steps per CPU-second).
+
 Only the population's run is timed in 1, 3 and 4 (``tdlab.executors.run_population``:
 shards out, results back and merged), not the tables and files common to both.
 
@@ -136,7 +142,8 @@ def ray_sweep(raw: dict, shard_counts: list[int], repeat: int, local_s: float) -
         executor = run["provenance"]
         rows.append({"shards": len(executor["shards"]), "cpus_per_shard": executor["cpus_per_shard"],
                      "seconds": run["seconds"], "steps_per_s": run["steps_per_s"], "cores": run["cores"],
-                     "other_cores": run["other_cores"],
+                     "other_cores": run["other_cores"], "steps": run["steps"],
+                     "steps_per_cpu_s": run["steps"] / (run["cores"] * run["seconds"]) if run["cores"] else None,
                      "vs_local": run["seconds"] / local_s,
                      "task_seconds": [s["seconds"] for s in executor["shards"]]})
         print(f"  {rows[-1]['shards']:>4} shards x {rows[-1]['cpus_per_shard']} CPU: {run['seconds']:7.3f} s, "
@@ -146,9 +153,12 @@ def ray_sweep(raw: dict, shard_counts: list[int], repeat: int, local_s: float) -
 
 
 def cores_line(run: dict) -> str:
+    """Cores this run and others used, and agent-steps per CPU-second of this run (robust to contention)."""
     other = run.get("other_cores")
     flag = "  <- BUSY MACHINE" if other is not None and other > 0.2 else ""
-    return f"this run {run['cores']:.2f} cores, others {'n/a' if other is None else f'{other:.2f}'}{flag}"
+    per_cpu = run["steps"] / (run["cores"] * run["seconds"]) if run.get("cores") else float("nan")
+    return (f"{per_cpu:>9,.0f} per CPU-s; this run {run['cores']:.2f} cores, "
+            f"others {'n/a' if other is None else f'{other:.2f}'}{flag}")
 
 
 def per_shard_overhead(rows: list[dict]) -> float | None:
