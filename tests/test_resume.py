@@ -140,12 +140,18 @@ def interrupted(tmp_path):
     (["--set", "seed=1"], "seed=7 (root seed), this run asks for seed=1"),
     (["--set", "learner.gamma=0.9"], "another study: learner.gamma (kept 0.99, now 0.9)"),
     (["--episodes", "31"], "another study: episodes (kept 30, now 31)"),
-    (["--engine", "python"], "engine='auto' (engine), this run asks for engine='python'"),
+    (["--engine", "python"], "engine='6 compiled, 0 python' (engine), this run asks for engine='0 compiled, 6 python'"),
+    (["--set", "description=another line"], None),  # changes no number: the resume goes on
 ])
 def test_a_resume_of_other_work_is_refused_naming_the_difference(interrupted, extra, named):
     study, out = interrupted
     before = kept_files(out)
-    result = runner.invoke(app, ["run", str(study), "--out", str(out), "--resume", *extra], env={"COLUMNS": "400"})
+    result = runner.invoke(app, ["run", str(study), "--out", str(out), "--resume", "--no-plots", *extra],
+                           env={"COLUMNS": "400"})
+    if named is None:
+        assert result.exit_code == 0, result.output
+        assert rundir.is_run_folder(out)
+        return
     assert result.exit_code == 2
     assert named in " ".join(result.output.split())
     assert kept_files(out) == before and not rundir.is_run_folder(out)

@@ -38,7 +38,6 @@ class Prepared:
     configurations: list[Configuration]
     agents: list[Agent]
     compiled: list[bool]
-    engine: str = "auto"
 
     @property
     def total_episodes(self) -> int:
@@ -55,7 +54,7 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
     raw = apply_overrides(read_study(study), {**overrides, **(set or {})})
     validated, configurations = expand(raw)
     agents, compiled = build_agents(configurations, engine)
-    return Prepared(raw, validated, configurations, agents, compiled, engine)
+    return Prepared(raw, validated, configurations, agents, compiled)
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
@@ -69,8 +68,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
     the work kept there by an interrupted run (see :mod:`tdlab.executors.resume`).
     """
     start = time.perf_counter()
-    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume,
-                             prepared.engine)
+    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume)
     log = outcome.log
     seconds = time.perf_counter() - start
     agents = agents_table(prepared.agents, prepared.configurations, log)

@@ -87,7 +87,7 @@ class Outcome:
 
 def run_population(prepared, options: ExecutorOptions, progress: Progress | None = None,
                    status: Status | None = None, out_dir: str | Path | None = None, resume: bool = False,
-                   engine: str = "auto") -> Outcome:
+                   ) -> Outcome:
     """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it."""
     from tdlab.executors.resume import KeptWork, run_identity
 
@@ -98,7 +98,7 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
     resumed: dict[str, Any] | None = None
     if out_dir is not None:
         kept = KeptWork(out_dir, prepared.raw,
-                        run_identity(prepared.study.seeds, prepared.study.seed, len(agents), engine))
+                        run_identity(prepared.study.seeds, prepared.study.seed, compiled))
         if not resume and kept.folder.exists():
             shutil.rmtree(kept.folder)  # kept work of another run, discarded with --force
         if resume and kept.exists():

@@ -5,8 +5,8 @@ folder ``OUT/.tdlab-resume/`` (never in files a run folder has, so ``OUT`` is
 not mistaken for a finished run: ``tdlab plot OUT`` refuses it and says so):
 
 - ``manifest.json``: what the work belongs to: tdlab's version and a hash of
-  its source files, the seeds, the root seed, the number of agents, the engine
-  choice; ``study.yaml``: the resolved study (after ``--set`` and the other
+  its source files, the seeds, the root seed, the number of agents, how many
+  run on the compiled engine and how many on the python path; ``study.yaml``: the resolved study (after ``--set`` and the other
   overrides);
 - one ``.npz`` file per piece of work, each a
   :class:`~tdlab.engine.state.PopulationState`: ``local.npz`` for the local
@@ -42,6 +42,8 @@ MANIFEST_FILE = "manifest.json"
 STUDY_FILE = "study.yaml"
 LOCAL_PIECE = "local.npz"
 FORMAT = 1
+#: Top-level study keys that change no number of a run (its one-line description, figure hints).
+NOT_IN_RESULTS = ("description", "plots")
 
 
 def source_fingerprint() -> str:
@@ -51,12 +53,17 @@ def source_fingerprint() -> str:
     return SOURCE_FINGERPRINT
 
 
-def run_identity(study_seeds: int, root_seed: int, n_agents: int, engine: str) -> dict[str, Any]:
+def engines_of(compiled: list[bool]) -> str:
+    """Which engine the agents run on, e.g. ``'6 compiled, 0 python'`` (the two give different numbers)."""
+    return f"{sum(compiled)} compiled, {len(compiled) - sum(compiled)} python"
+
+
+def run_identity(study_seeds: int, root_seed: int, compiled: list[bool]) -> dict[str, Any]:
     """What a run's results depend on besides the study mapping itself."""
     from tdlab import __version__
 
     return {"format": FORMAT, "tdlab": __version__, "source": source_fingerprint(), "seeds": study_seeds,
-            "seed": root_seed, "agents": n_agents, "engine": engine}
+            "seed": root_seed, "agents": len(compiled), "engine": engines_of(compiled)}
 
 
 def _normalised(raw: dict) -> dict:
@@ -79,6 +86,8 @@ def first_difference(kept: dict, now: dict) -> str | None:
     for key in sorted(set(a) | set(b)):
         if key in ("seeds", "seed"):
             continue  # compared on their validated values, with their own message
+        if key.split(".")[0] in NOT_IN_RESULTS:
+            continue
         if a.get(key, "(not set)") != b.get(key, "(not set)"):
             return f"{key} (kept {a.get(key, 'not set')!r}, now {b.get(key, 'not set')!r})"
     return None
