@@ -37,7 +37,7 @@ class PopulationCheckpoint(Protocol):
 
 
 def episodes_of(agent: Agent) -> int:
-    """Training plus test episodes of an agent."""
+    """All the episodes an agent runs (training, then test): the one place that counts them."""
     return agent.study.episodes + agent.study.test_episodes
 
 

@@ -2,11 +2,14 @@
 
 A :class:`PopulationState` is what a Ray shard sends back and what a long run
 keeps on disk to resume from: for each agent (by global index) the episode
-it continues from, its weights or Q-table ``w``, its random stream's state,
-its snapshots so far and its rows of the :class:`EpisodeLog`.  An agent's
-future depends on nothing else (its features and hyper-parameters are drawn
-again, identically, from the study), so restoring a state and running on
-gives the same bits as never stopping.
+it continues from, every array the agent holds (its weights or Q-table ``w``,
+its random streams' states, any counts), its snapshots so far, and its rows
+of every per-agent array of the :class:`EpisodeLog`.  An agent's future
+depends on nothing else (its hyper-parameters come from the study), so
+restoring a state and running on gives the same bits as never stopping.
+
+The arrays are found by looking at the fields of :class:`Agent` and
+:class:`EpisodeLog`, so state that either gains later is kept too.
 
 It is written as an ``.npz`` of plain numeric arrays (never pickle) and read
 back with ``allow_pickle=False``.
@@ -14,6 +17,7 @@ back with ``allow_pickle=False``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,105 +26,121 @@ import numpy as np
 from tdlab.engine.agents import Agent, EpisodeLog
 
 
+def agent_array_names(agent: Agent) -> list[str]:
+    """The names of the NumPy arrays an agent holds (``w``, ``rng``, …)."""
+    return [f.name for f in dataclasses.fields(agent) if isinstance(getattr(agent, f.name), np.ndarray)]
+
+
+def log_row_names(log: EpisodeLog) -> list[str]:
+    """The names of the log's arrays that have one row per agent (``returns``, ``diverged_at``, …)."""
+    n = log.returns.shape[0]
+    return [f.name for f in dataclasses.fields(log)
+            if isinstance(getattr(log, f.name), np.ndarray) and getattr(log, f.name).shape[:1] == (n,)]
+
+
 @dataclass
 class PopulationState:
     """Agents ``agents`` (global indices), each at episode ``next_episode`` of its run."""
 
     agents: np.ndarray  # (n,) int64, global agent indices, increasing
     next_episode: np.ndarray  # (n,) int64; an agent that has run all its episodes (or diverged) is finished
-    rng: np.ndarray  # (n, 4) uint64 xoshiro256** states
-    w: list[np.ndarray]
+    arrays: dict[str, list[np.ndarray]]  # agent array name → one array per agent
     snapshots: list[dict[str, np.ndarray]]
-    returns: np.ndarray  # (n, E) as in EpisodeLog
-    lengths: np.ndarray
-    epsilons: np.ndarray
-    diverged_at: np.ndarray
+    rows: dict[str, np.ndarray]  # log array name → (n, …) rows
     stats: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.agents.size)
 
     @property
-    def steps(self) -> int:
-        """Agent-steps of the episodes these agents have run."""
-        return int(self.lengths.sum())
+    def diverged_at(self) -> np.ndarray:
+        return self.rows["diverged_at"]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return self.rows["lengths"]
 
     @classmethod
     def capture(cls, agents: list[Agent], log: EpisodeLog, next_episode: np.ndarray,
                 keep: np.ndarray | None = None) -> "PopulationState":
         """The state of ``agents[k]`` (log row ``k``) for every ``k`` in ``keep`` (default: all)."""
-        rows = np.arange(len(agents)) if keep is None else np.asarray(keep, dtype=np.int64)
+        picked = np.arange(len(agents)) if keep is None else np.asarray(keep, dtype=np.int64)
+        names = agent_array_names(agents[0]) if len(agents) else []
         return cls(
-            agents=np.array([agents[k].index for k in rows], dtype=np.int64),
-            next_episode=np.asarray(next_episode, dtype=np.int64)[rows].copy(),
-            rng=np.array([agents[k].rng for k in rows], dtype=np.uint64).reshape(len(rows), 4),
-            w=[agents[k].w.copy() for k in rows],
-            snapshots=[{label: w.copy() for label, w in agents[k].snapshots.items()} for k in rows],
-            returns=log.returns[rows].copy(),
-            lengths=log.lengths[rows].copy(),
-            epsilons=log.epsilons[rows].copy(),
-            diverged_at=log.diverged_at[rows].copy(),
-            stats={name: values[rows].copy() for name, values in log.stats.items()},
+            agents=np.array([agents[k].index for k in picked], dtype=np.int64),
+            next_episode=np.asarray(next_episode, dtype=np.int64)[picked].copy(),
+            arrays={name: [getattr(agents[k], name).copy() for k in picked] for name in names},
+            snapshots=[{label: w.copy() for label, w in agents[k].snapshots.items()} for k in picked],
+            rows={name: getattr(log, name)[picked].copy() for name in log_row_names(log)},
+            stats={name: values[picked].copy() for name, values in log.stats.items()},
         )
 
     def subset(self, mask: np.ndarray) -> "PopulationState":
         """The state of the agents where ``mask`` is true."""
         picked = np.flatnonzero(mask)
         return PopulationState(
-            agents=self.agents[picked], next_episode=self.next_episode[picked], rng=self.rng[picked],
-            w=[self.w[j] for j in picked], snapshots=[self.snapshots[j] for j in picked],
-            returns=self.returns[picked], lengths=self.lengths[picked], epsilons=self.epsilons[picked],
-            diverged_at=self.diverged_at[picked], stats={k: v[picked] for k, v in self.stats.items()},
+            agents=self.agents[picked], next_episode=self.next_episode[picked],
+            arrays={name: [values[j] for j in picked] for name, values in self.arrays.items()},
+            snapshots=[self.snapshots[j] for j in picked],
+            rows={name: values[picked] for name, values in self.rows.items()},
+            stats={name: values[picked] for name, values in self.stats.items()},
         )
 
-    def restore(self, agents: list[Agent], log: EpisodeLog, next_episode: np.ndarray, rows: np.ndarray | None = None,
-                ) -> None:
+    def restore(self, agents: list[Agent], log: EpisodeLog, next_episode: np.ndarray,
+                rows: np.ndarray | None = None) -> None:
         """Put this state back: agent ``self.agents[j]`` is ``agents[rows[j]]`` and row ``rows[j]`` of ``log``.
 
         ``rows`` defaults to the global indices (``agents`` is the whole population).
         """
         rows = self.agents if rows is None else np.asarray(rows, dtype=np.int64)
-        width = self.returns.shape[1]
         for j, row in enumerate(rows):
             agent = agents[row]
-            if agent.w.shape != self.w[j].shape:
-                raise ValueError(f"agent {agent.index}: kept weights of shape {self.w[j].shape}, "
-                                 f"the study builds {agent.w.shape}")
-            agent.w[...] = self.w[j]
-            agent.rng[...] = self.rng[j]
+            for name, values in self.arrays.items():
+                mine = getattr(agent, name)
+                if mine.shape != values[j].shape:
+                    raise ValueError(f"agent {agent.index}: kept {name} of shape {values[j].shape}, "
+                                     f"the study builds {mine.shape}")
+                mine[...] = values[j]
             agent.snapshots = {label: w.copy() for label, w in self.snapshots[j].items()}
-        log.returns[rows, :width] = self.returns
-        log.lengths[rows, :width] = self.lengths
-        log.epsilons[rows, :width] = self.epsilons
-        log.diverged_at[rows] = self.diverged_at
+        for name, values in self.rows.items():
+            target = getattr(log, name)
+            if values.ndim == 1:
+                target[rows] = values
+            else:
+                target[rows, :values.shape[1]] = values
         for name, values in self.stats.items():
-            log.stat(name)[rows, :width] = values
+            log.stat(name)[rows, :values.shape[1]] = values
         next_episode[rows] = self.next_episode
 
     # ------------------------------------------------------------------ files
     def to_arrays(self) -> dict[str, np.ndarray]:
-        arrays = {"agents": self.agents, "next_episode": self.next_episode, "rng": self.rng,
-                  "returns": self.returns, "lengths": self.lengths, "epsilons": self.epsilons,
-                  "diverged_at": self.diverged_at}
+        arrays = {"agents": self.agents, "next_episode": self.next_episode}
+        arrays.update({f"log/{name}": values for name, values in self.rows.items()})
         arrays.update({f"stats/{name}": values for name, values in self.stats.items()})
-        for j, w in enumerate(self.w):
-            arrays[f"w/{j}"] = w
-            arrays.update({f"snapshot/{j}/{label}": s for label, s in self.snapshots[j].items()})
+        for name, values in self.arrays.items():
+            arrays.update({f"agent/{name}/{j}": value for j, value in enumerate(values)})
+        for j, snapshots in enumerate(self.snapshots):
+            arrays.update({f"snapshot/{j}/{label}": s for label, s in snapshots.items()})
         return arrays
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "PopulationState":
         n = int(arrays["agents"].size)
+        per_agent: dict[str, list] = {}
         snapshots: list[dict[str, np.ndarray]] = [{} for _ in range(n)]
         for key, value in arrays.items():
-            if key.startswith("snapshot/"):
+            if key.startswith("agent/"):
+                _, name, j = key.split("/")
+                per_agent.setdefault(name, [None] * n)[int(j)] = value
+            elif key.startswith("snapshot/"):
                 _, j, label = key.split("/", 2)
                 snapshots[int(j)][label] = value
+        if any(v is None for values in per_agent.values() for v in values):
+            raise ValueError("an agent's array is missing")
         return cls(
             agents=arrays["agents"].astype(np.int64), next_episode=arrays["next_episode"].astype(np.int64),
-            rng=arrays["rng"].astype(np.uint64), w=[arrays[f"w/{j}"] for j in range(n)], snapshots=snapshots,
-            returns=arrays["returns"], lengths=arrays["lengths"], epsilons=arrays["epsilons"],
-            diverged_at=arrays["diverged_at"].astype(np.int64),
+            arrays=per_agent, snapshots=snapshots,
+            rows={k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("log/")},
             stats={k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("stats/")},
         )
 

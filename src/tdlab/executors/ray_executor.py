@@ -21,6 +21,7 @@ machine (all its CPUs) and shuts it down at the end; with ``auto`` or
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from contextlib import contextmanager
@@ -30,6 +31,8 @@ import numpy as np
 
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
+from tdlab.engine.population import episodes_of
+from tdlab.engine.state import log_row_names
 from tdlab.errors import RunFailed, UserError
 from tdlab.executors.shard_task import ShardInput, ShardOutput, run_shard
 from tdlab.executors.shards import Shard, plan_shards
@@ -106,6 +109,14 @@ def shard_layout(n_agents: int, total_cpus: int, node_cpus: int, shards: int | N
     return max(1, min(shards, n_agents)), cpus
 
 
+def log_rows(log: EpisodeLog, rows: np.ndarray) -> EpisodeLog:
+    """A log of its own for some agents: their rows of every per-agent array (copies)."""
+    shard_log = dataclasses.replace(log, **{name: getattr(log, name)[rows] for name in log_row_names(log)})
+    shard_log.stats = {name: values[rows] for name, values in log.stats.items()}
+    shard_log.steps = 0
+    return shard_log
+
+
 def _describe(shard: Shard, agents: list[Agent], n_shards: int) -> str:
     first, last = agents[int(shard.rows[0])].configuration, agents[int(shard.rows[-1])].configuration
     if first.index == last.index:
@@ -138,7 +149,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
     source = source_fingerprint()
     with ray_session(options.address) as ray:
         total_cpus, node_cpus = cluster_cpus(ray)
-        left = int(sum(next_episode[k] < a.study.episodes + a.study.test_episodes for k, a in enumerate(agents)))
+        left = int(sum(next_episode[k] < episodes_of(a) for k, a in enumerate(agents)))
         n_shards, cpus = shard_layout(max(left, 1), total_cpus, node_cpus, options.shards, options.cpus_per_shard)
         plan = plan_shards(agents, compiled, next_episode, n_shards)
         provenance: dict[str, Any] = {
@@ -153,9 +164,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
         pending: dict[Any, Shard] = {}
         for shard in plan:
             rows = shard.rows
-            shard_log = EpisodeLog(returns=log.returns[rows], lengths=log.lengths[rows], epsilons=log.epsilons[rows],
-                                   diverged_at=log.diverged_at[rows],
-                                   stats={name: values[rows] for name, values in log.stats.items()})
+            shard_log = log_rows(log, rows)
             payload = ShardInput(shard.number, [agents[k] for k in rows], [compiled[k] for k in rows], shard_log,
                                  next_episode[rows].copy(), tdlab.__version__, source)
             pending[task.remote(payload, board)] = shard

@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.engine.population import episodes_of
 from tdlab.engine.state import PopulationState
 from tdlab.errors import UserError
 from tdlab.results.rundir import KEPT_DIR
@@ -172,7 +173,7 @@ class KeptWork:
 
     def restore(self, agents: list[Agent], log: EpisodeLog, next_episode: np.ndarray) -> Restored:
         """Put every kept agent back (from its most advanced piece); ``next_episode`` is updated."""
-        totals = np.array([a.study.episodes + a.study.test_episodes for a in agents], dtype=np.int64)
+        totals = np.array([episodes_of(a) for a in agents], dtype=np.int64)
         best = np.zeros(len(agents), dtype=np.int64)  # how far the restored state of each agent goes
         for path in self.pieces():
             try:

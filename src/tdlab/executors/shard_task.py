@@ -29,7 +29,7 @@ import numpy as np
 
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.population import run_agents
-from tdlab.engine.state import PopulationState
+from tdlab.engine.state import PopulationState, agent_array_names, log_row_names
 from tdlab.executors.resume import source_fingerprint
 
 
@@ -107,12 +107,12 @@ def task_cpus() -> int:
 def make_writable(shard: ShardInput) -> None:
     """Own copies of the arrays that the run changes (Ray hands them over read-only, zero-copy)."""
     for agent in shard.agents:
-        agent.w = np.array(agent.w)
-        agent.rng = np.array(agent.rng)
+        for name in agent_array_names(agent):
+            setattr(agent, name, np.array(getattr(agent, name)))
         agent.snapshots = {label: np.array(w) for label, w in agent.snapshots.items()}
     log = shard.log
-    log.returns, log.lengths, log.epsilons = np.array(log.returns), np.array(log.lengths), np.array(log.epsilons)
-    log.diverged_at = np.array(log.diverged_at)
+    for name in log_row_names(log):
+        setattr(log, name, np.array(getattr(log, name)))
     log.stats = {name: np.array(values) for name, values in log.stats.items()}
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tdlab.engine.agents import Agent
+from tdlab.engine.population import episodes_of
 from tdlab.envs.compiled import COMPILED_ENVS
 
 #: Work of one step besides features and learner (environment, ε-greedy), in multiply-adds.
@@ -63,7 +64,7 @@ def step_cap(agent: Agent) -> int:
 
 def agent_cost(agent: Agent, on_kernel: bool, first_episode: int = 0) -> float:
     """An upper bound of the work left to an agent that continues from ``first_episode``."""
-    remaining = agent.study.episodes + agent.study.test_episodes - first_episode
+    remaining = episodes_of(agent) - first_episode
     return float(max(remaining, 0) * step_cap(agent) * step_cost(agent, on_kernel))
 
 
@@ -92,7 +93,7 @@ def balanced_cuts(costs: np.ndarray, n_shards: int) -> list[np.ndarray]:
 def plan_shards(agents: list[Agent], compiled: list[bool], next_episode: np.ndarray, n_shards: int) -> list[Shard]:
     """Shards over the agents that have episodes left, in global order, balanced by estimated cost."""
     left = [k for k, agent in enumerate(agents)
-            if next_episode[k] < agent.study.episodes + agent.study.test_episodes]
+            if next_episode[k] < episodes_of(agent)]
     costs = np.array([agent_cost(agents[k], compiled[k], int(next_episode[k])) for k in left])
     shards = []
     for number, positions in enumerate(balanced_cuts(costs, n_shards)):
