@@ -199,3 +199,15 @@ def test_python_path_agents_run_on_ray_with_the_local_results(ray_instance, tmp_
     results = tdlab.run(study, engine="python", executor="ray", shards=3, out=tmp_path / "ray", plots=False)
     assert results.run["engine"] == ["python"]
     assert_same_run_folder(tmp_path / "local", tmp_path / "ray")
+
+
+def test_an_address_where_no_cluster_answers_is_a_one_line_error(tmp_path):
+    """Ray would retry for minutes; tdlab checks the address first (a fresh process: no Ray running in it)."""
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump(tiny_linear_study()))
+    result = subprocess.run([sys.executable, "-m", "tdlab.cli", "run", str(study), "--out", str(tmp_path / "run"),
+                             "--executor", "ray", "--address", "127.0.0.1:1"], capture_output=True, text=True,
+                            env={**os.environ, "COLUMNS": "300"}, timeout=120)
+    assert result.returncode == 2
+    assert "error: --address 127.0.0.1:1: no Ray cluster answers there" in result.stderr
+    assert "Traceback" not in result.stderr and not rundir.is_run_folder(tmp_path / "run")

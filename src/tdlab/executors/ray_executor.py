@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import socket
 import time
 from contextlib import contextmanager
 from typing import Any, Iterator
@@ -44,6 +45,22 @@ SHARDS_PER_SLOT = 4
 POLL_SECONDS = 0.25
 
 
+def check_reachable(address: str, seconds: float = 5.0) -> None:
+    """Refuse (UserError) a ``HOST:PORT`` or ``ray://HOST:PORT`` address where nothing listens.
+
+    Ray itself would retry for minutes; ``auto`` is left to Ray, which answers at once.
+    """
+    target = address.split("://", 1)[-1]
+    host, _, port = target.rpartition(":")
+    if address == "auto" or not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=seconds).close()
+    except OSError as exc:
+        raise UserError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start one with "
+                        "`ray start --head`, or give its address") from None
+
+
 @contextmanager
 def ray_session(address: str | None) -> Iterator[Any]:
     """Ray, initialised for this run: joined at ``address``, or started here and shut down after."""
@@ -53,6 +70,8 @@ def ray_session(address: str | None) -> Iterator[Any]:
         yield ray
         return
     quiet = dict(logging_level=logging.ERROR, log_to_driver=False)
+    if address:
+        check_reachable(address)
     try:
         if address:
             ray.init(address=address, **quiet)
