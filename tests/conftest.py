@@ -38,6 +38,7 @@ def ray_instance():
     every Ray test shares this one instead of starting its own.
     """
     import logging
+    import os
     import shutil
     import tempfile
 
@@ -46,6 +47,7 @@ def ray_instance():
     # Ray's session files (sockets, logs) in a folder of our own, removed at the end; short, since
     # a Unix socket's path must stay under ~100 characters.
     temp_dir = tempfile.mkdtemp(prefix="tdlab-ray-")
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reports from a test run
     ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False,
              _temp_dir=temp_dir)
     try:
