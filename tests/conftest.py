@@ -28,3 +28,30 @@ def tiny_linear_study(**changes) -> dict:
 @pytest.fixture
 def tiny_study() -> dict:
     return tiny_linear_study()
+
+
+@pytest.fixture(scope="session")
+def ray_instance():
+    """One real local Ray instance (2 CPUs) for the whole session, shut down at its end.
+
+    tdlab's Ray executor uses a Ray that is already initialised as it is, so
+    every Ray test shares this one instead of starting its own.
+    """
+    import logging
+    import os
+    import shutil
+    import tempfile
+
+    import ray  # installed by the test extra
+
+    # Ray's session files (sockets, logs) in a folder of our own, removed at the end; short, since
+    # a Unix socket's path must stay under ~100 characters.
+    temp_dir = tempfile.mkdtemp(prefix="tdlab-ray-")
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reports from a test run
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False,
+             _temp_dir=temp_dir)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+        shutil.rmtree(temp_dir, ignore_errors=True)

@@ -2,13 +2,16 @@
 
 The kernel runs a chunk of episodes for the whole group and returns to Python,
 which updates the progress bar and lets Ctrl-C through; the learned state lives
-in arrays, so chunking does not change any result.
+in arrays, so chunking does not change any result.  For the same reason a group
+can start at any chunk boundary from a kept state (``first_episode``: a resumed
+run), and a :class:`Checkpoint` can copy the state out between two chunks.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Callable
+from contextlib import AbstractContextManager
+from typing import Callable, Protocol
 
 import numba
 import numpy as np
@@ -25,13 +28,32 @@ from tdlab.learners.td import RULE_CODE
 Progress = Callable[[int, int], None]
 
 
+class Checkpoint(Protocol):
+    """Asked between two chunks whether to keep the state, and told where the group stands."""
+
+    def due(self) -> bool:
+        """Whether the state should be kept now (the copy into the agents and the log costs time)."""
+
+    def save(self, next_episode: int) -> None:
+        """Keep the state: every agent has run its episodes before ``next_episode``."""
+
+
 def _stack(arrays: list[np.ndarray], dtype=np.float64) -> np.ndarray:
     return np.ascontiguousarray(np.stack(arrays), dtype=dtype)
 
 
 def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: np.ndarray,
-                 progress: Progress | None = None, chunks: int = 50) -> None:
-    """Train and test ``agents`` (one signature) on kernel ``env``; fill ``log`` rows ``rows``."""
+                 progress: Progress | None = None, chunks: int = 50, first_episode: int = 0,
+                 checkpoint: Checkpoint | None = None,
+                 compile_lock: Callable[[], AbstractContextManager] | None = None) -> None:
+    """Train and test ``agents`` (one signature) on kernel ``env``; fill ``log`` rows ``rows``.
+
+    The agents start at episode ``first_episode`` from their own ``w`` and
+    ``rng`` and from what ``log`` already holds for them (a resumed run; 0 and
+    an empty log for a fresh one).  Before the first chunk, ``compile_lock``
+    (if given) is held while the kernel compiles or loads for these array types,
+    so that processes sharing a numba cache compile each kernel once.
+    """
     studies = [a.study for a in agents]
     first = studies[0]
     n = len(agents)
@@ -81,37 +103,20 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     visits = _stack([a.visits if by_visits else np.zeros((1, 1)) for a in agents])  # N(s, a), else a dummy
 
     total = int(n_total.max())
-    ret = np.full((n, total), np.nan)
-    disc_ret = np.full((n, total), np.nan)
-    length = np.zeros((n, total), dtype=np.int64)
-    eps_out = np.full((n, total), np.nan)
+    # What the log holds for these agents: nothing yet for a fresh run, the kept episodes for a resumed one.
+    ret = np.ascontiguousarray(log.returns[rows, :total])
+    disc_ret = np.ascontiguousarray(log.discounted[rows, :total])
+    length = np.ascontiguousarray(log.lengths[rows, :total])
+    eps_out = np.ascontiguousarray(log.epsilons[rows, :total])
     stats_out = np.full((n, total, len(env.stats)), np.nan)
-    diverged_at = np.full(n, -1, dtype=np.int64)
+    for j, name in enumerate(env.stats):
+        if name in log.stats:
+            stats_out[:, :, j] = log.stats[name][rows, :total]
+    diverged_at = log.diverged_at[rows].copy()
     step = max(1, -(-total // chunks))
     order = kernel.interleaved_order(n, numba.get_num_threads())
-    # Chunk boundaries include every snapshot moment, so a snapshot is taken between chunks.
-    due_at = [{kernel.engine_index(k, int(n_train[i]), int(every[i]), int(n_eval[i])): k
-               for _, k in a.study.snapshot_moments()} for i, a in enumerate(agents)]
-    due = {e for moments in due_at for e in moments}
-    bounds = sorted(set(range(0, total, step)) | {e for e in due if e < total} | {total})
-    # An empty call (no episodes) compiles the kernel, or loads it from the cache, before any
-    # simulation: its time is reported apart, so the throughput is the simulation's own.
-    started = time.perf_counter()
-    kernel.run_population(
-        0, 0, n_train, n_test, every, n_eval, max_steps,
-        env.kind, env_params, obs_dim,
-        feat_kind, unit_W, unit_b, activation, low, high, count,
-        learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
-        w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
-    )  # fmt: skip
-    log.compile_seconds += time.perf_counter() - started
-    if progress is not None:
-        progress(0, 0)
-    for start, stop in zip(bounds[:-1], bounds[1:]):
-        if start in due:
-            for k, agent in enumerate(agents):
-                if start in due_at[k]:
-                    agent.take_snapshots(due_at[k][start], w[k])
+
+    def run_chunk(start: int, stop: int) -> None:
         kernel.run_population(
             start, stop, n_train, n_test, every, n_eval, max_steps,
             env.kind, env_params, obs_dim,
@@ -119,22 +124,55 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
             learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
             w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
         )  # fmt: skip
+
+    def store() -> None:
+        """Copy the group's state into its agents and its log rows."""
+        for k, agent in enumerate(agents):
+            agent.w[...] = w[k]
+            agent.rng[...] = rng[k]
+            agent.eval_rng[...] = eval_rng[k]
+            if agent.visits.size:
+                agent.visits[...] = visits[k]
+        log.returns[rows, :total] = ret
+        log.discounted[rows, :total] = disc_ret
+        log.lengths[rows, :total] = length
+        log.epsilons[rows, :total] = eps_out
+        log.diverged_at[rows] = diverged_at
+        for j, name in enumerate(env.stats):
+            log.stat(name)[rows, :total] = stats_out[:, :, j]
+
+    # An empty call (no episode runs) compiles the kernel, or loads it from the cache, before any
+    # simulation: its time is reported apart, so the throughput is the simulation's own.  With
+    # ``compile_lock``, processes sharing a numba cache compile each kernel once.
+    started = time.perf_counter()
+    if compile_lock is not None:
+        with compile_lock():
+            run_chunk(first_episode, first_episode)
+    else:
+        run_chunk(first_episode, first_episode)
+    log.compile_seconds += time.perf_counter() - started
+    if progress is not None:
+        progress(0, 0)
+    # Chunk boundaries include every snapshot moment (the engine episode of each training episode
+    # due), so a snapshot is taken between chunks.
+    due_at = [{kernel.engine_index(k, int(n_train[i]), int(every[i]), int(n_eval[i])): k
+               for _, k in a.study.snapshot_moments()} for i, a in enumerate(agents)]
+    due = {e for moments in due_at for e in moments}
+    bounds = sorted({e for e in range(0, total, step) if e > first_episode}
+                    | {e for e in due if first_episode < e < total} | {first_episode, total})
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        if start in due:
+            for k, agent in enumerate(agents):
+                if start in due_at[k]:
+                    agent.take_snapshots(due_at[k][start], w[k])
+        run_chunk(start, stop)
         if progress is not None:
             finished = np.clip(np.minimum(stop, n_total) - start, 0, None)
             progress(int(finished.sum()), int(length[:, start:stop].sum()))
-    for k, agent in enumerate(agents):
-        agent.w[...] = w[k]
-        agent.rng[...] = rng[k]
-        agent.eval_rng[...] = eval_rng[k]
-        if agent.visits.size:
-            agent.visits[...] = visits[k]
+        if checkpoint is not None and stop < total and checkpoint.due():
+            store()
+            checkpoint.save(stop)
+    store()
+    for agent in agents:
         agent.take_snapshots(agent.study.episodes)  # a study without test episodes: "end" is after the last chunk
-    width = log.returns.shape[1]
-    log.returns[rows, :total] = ret[:, :width]
-    log.discounted[rows, :total] = disc_ret[:, :width]
-    log.lengths[rows, :total] = length[:, :width]
-    log.epsilons[rows, :total] = eps_out[:, :width]
-    log.diverged_at[rows] = diverged_at
-    for j, name in enumerate(env.stats):
-        log.stat(name)[rows, :total] = stats_out[:, :width, j]
-    log.steps += int(length.sum())
+    log.steps += int(length[:, first_episode:].sum())
