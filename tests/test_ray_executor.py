@@ -211,3 +211,16 @@ def test_an_address_where_no_cluster_answers_is_a_one_line_error(tmp_path):
     assert result.returncode == 2
     assert "error: --address 127.0.0.1:1: no Ray cluster answers there" in result.stderr
     assert "Traceback" not in result.stderr and not rundir.is_run_folder(tmp_path / "run")
+
+
+def test_env_import_reaches_the_ray_workers(ray_instance):
+    """A user's own environment (``env.import``) runs on Ray tasks as it runs locally: every episode equal."""
+    from test_spaces_and_imports import GRID_WALK
+
+    study = {**GRID_WALK, "episodes": 30, "evaluation": {"every": 10, "episodes": 2}}
+    local = tdlab.run(study)
+    remote = tdlab.run(study, executor="ray", shards=2)
+    assert remote.run["executor"]["executor"] == "ray"
+    assert local.episodes.equals(remote.episodes)
+    for key, w in local.learned.items():
+        np.testing.assert_array_equal(w, remote.learned[key], err_msg=key)
