@@ -33,6 +33,10 @@ from tdlab.engine.state import PopulationState, agent_array_names, log_row_names
 from tdlab.executors.resume import source_fingerprint
 
 
+#: Seconds between two progress reports of a task.
+REPORT_SECONDS = 0.5
+
+
 @dataclass
 class ShardInput:
     """Everything a task needs: its agents (with their state), their log rows and where each stands."""
@@ -129,12 +133,15 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
     numba.set_num_threads(min(task_cpus(), numba.config.NUMBA_NUM_THREADS))
     make_writable(shard)
     done = [0, 0]
+    last_report = [time.monotonic()]
 
     def progress(episodes: int, steps: int) -> None:
         done[0] += episodes
         done[1] += steps
-        if board is not None:
+        # At most every REPORT_SECONDS: each report is a message through Ray (the end result carries the totals).
+        if board is not None and time.monotonic() - last_report[0] >= REPORT_SECONDS:
             board.report.remote(shard.number, done[0], done[1])
+            last_report[0] = time.monotonic()
 
     start = time.perf_counter()
     next_episode = run_agents(shard.agents, shard.compiled, shard.log, shard.start, progress, compile_lock=compile_lock)
