@@ -18,8 +18,9 @@ from typing import Any, Callable
 import numba
 import numpy as np
 
-from tdlab.engine import Engine, build_agents, simulate
+from tdlab.engine import Engine, build_agents, configuration_spaces, simulate
 from tdlab.engine.agents import Agent
+from tdlab.experiment.budget import Budget, check_design, estimate
 from tdlab.experiment.config import Study
 from tdlab.experiment.study import Configuration, apply_overrides, expand, read_study
 from tdlab.results.results import Results
@@ -35,6 +36,7 @@ class Prepared:
     configurations: list[Configuration]
     agents: list[Agent]
     compiled: list[bool]
+    budget: Budget | None = None  # what the run needs, estimated before the agents were built
 
     @property
     def total_episodes(self) -> int:
@@ -45,13 +47,22 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
             **overrides: Any) -> Prepared:
     """Read, override, validate and expand a study, and build its agents (nothing runs yet).
 
+    Before any agent is built, the run's memory and agent-steps are estimated
+    from the configurations (:mod:`tdlab.experiment.budget`); a run that cannot
+    fit in this machine's memory is refused with a :class:`UserError`.
+
     ``overrides`` replace top-level keys (``seeds=3``, ``episodes=100``, ``grid={...}``);
     ``set`` takes dotted keys (``{"learner.alpha": 0.01}``) like the CLI's ``--set``.
     """
     raw = apply_overrides(read_study(study), {**overrides, **(set or {})})
+    check_design(raw)
     validated, configurations = expand(raw)
-    agents, compiled = build_agents(configurations, engine)
-    return Prepared(raw, validated, configurations, agents, compiled)
+    spaces = [configuration_spaces(c.study, engine) for c in configurations]
+    budget = estimate(configurations, spaces)
+    budget.check_memory()
+    budget.check_steps()
+    agents, compiled = build_agents(configurations, engine, spaces)
+    return Prepared(raw, validated, configurations, agents, compiled, budget)
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None) -> Results:
@@ -83,6 +94,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "agent_steps": int(log.steps),
         "seconds": round(seconds, 3),
         "agent_steps_per_second": round(log.steps / seconds, 1) if seconds > 0 else None,
+        "budget": prepared.budget.as_dict() if prepared.budget else None,
         "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }
     return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned,

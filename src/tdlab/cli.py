@@ -34,7 +34,11 @@ EXIT_BAD_INPUT = 2
 
 
 def _fail(message: str) -> None:
-    console.print(f"[bold red]error:[/] {message}", highlight=False, markup=True)
+    from rich.markup import escape
+
+    from tdlab.excerpt import shorten_message
+
+    console.print(f"[bold red]error:[/] {escape(shorten_message(message))}", highlight=False, markup=True)
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
@@ -81,7 +85,9 @@ def print_summary(summary) -> None:
             cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
         if has_success:
             test_rate = row.get("test_success_rate_mean", float("nan"))
-            cells.append(f"{row['train_success_rate']:.1%} / " + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
+            train_rate = row["train_success_rate"]
+            cells.append(("—" if math.isnan(train_rate) else f"{train_rate:.1%}") + " / "
+                         + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
         cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
         table.add_row(*cells)
     out.print(table)
@@ -119,13 +125,16 @@ def run(
         prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
         target = out_dir if out_dir is not None else Path("runs") / prepared.study.name
         rundir.check_target(target, force)
+        if prepared.budget is not None:
+            prepared.budget.check_disk(target)
     except UserError as exc:
         _fail(str(exc))
         return
 
     n_agents = len(prepared.agents)
     console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
-                  f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)")
+                  f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)"
+                  + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
     started = time.perf_counter()
     steps = [0]
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -149,11 +158,26 @@ def run(
         _fail(str(exc))
         return
     print_summary(results.summary)
+    diverged = int(results.agents["diverged_episode"].notna().sum())
+    if diverged:
+        out.print(f"[red]{diverged} of {n_agents} agents diverged[/] (their TD error stopped being finite; "
+                  f"agents.csv has the episode where each did)", highlight=False)
     rate = results.run.get("agent_steps_per_second") or 0
     out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['seconds']:.1f} s ({rate:,.0f} per second)")
     out.print(f"run folder: {target}")
     if plots:
         out.print(f"figures:    {target / rundir.PLOTS_DIR}")
+        _print_skipped(target / rundir.PLOTS_DIR)
+
+
+def _print_skipped(folder: Path) -> None:
+    """The figures a run folder lacks and why (``plots/skipped.txt``), one line each."""
+    from tdlab.plots import SKIPPED_FILE
+
+    note = folder / SKIPPED_FILE
+    if note.is_file():
+        for line in note.read_text().splitlines():
+            out.print(f"  not drawn: {line}", markup=False, highlight=False)
 
 
 @app.command()
@@ -168,6 +192,7 @@ def plot(directory: Path = typer.Argument(..., help="A run folder written by `td
         return
     for path in files:
         out.print(str(path))
+    _print_skipped(Path(directory) / "plots")
 
 
 @app.command()

@@ -80,6 +80,8 @@ from __future__ import annotations
 import json
 import math
 import operator
+import re
+import reprlib
 import sys
 
 FORMAT = "tdlab-policy"
@@ -88,6 +90,12 @@ FEATURE_KINDS = ("bins", "discrete", "random_units")
 ACTIVATIONS = ("cos", "sigmoid", "tanh")
 
 __all__ = ["Policy", "PolicyError", "ObservationError", "FORMAT", "VERSION"]
+
+
+#: Largest policy file :meth:`Policy.load` reads by default (a 10⁶-state, 3-action table is ~60 MB).
+MAX_POLICY_BYTES = 256 * 1024 * 1024
+#: Deepest bracket nesting of a policy file (the format itself needs 3: features.W[i][j]).
+MAX_POLICY_DEPTH = 8
 
 
 class PolicyError(ValueError):
@@ -105,9 +113,41 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+_REPR = reprlib.Repr()  # bounded: a few items per container, a few levels, short strings
+_REPR.maxlevel = 3
+_REPR.maxdict = _REPR.maxlist = _REPR.maxtuple = _REPR.maxset = 4
+_REPR.maxstring = _REPR.maxother = 60
+_REPR.maxlong = 30
+
+
 def _describe(value) -> str:
-    text = repr(value)
+    """A short excerpt of ``value`` for a message (at most 60 characters, in bounded time)."""
+    text = " ".join(_REPR.repr(value).split())
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _shorten(text: str, limit: int = 160) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+_JSON_ESCAPE = re.compile(r"\\.", re.DOTALL)  # removed first, so a string is then just "[^"]*"
+_JSON_STRING = re.compile(r'"[^"]*"')
+_JSON_INNERMOST = re.compile(r"\[[^\[\]{}]*\]|\{[^\[\]{}]*\}")
+
+
+def _nests_deeper(text: str, max_depth: int) -> bool:
+    """Whether JSON ``text`` nests brackets deeper than ``max_depth`` (strings ignored), without parsing it.
+
+    Each pass replaces the innermost brackets (in C, through ``re``), so the check
+    takes at most ``max_depth`` linear passes however the text is built.
+    """
+    flat = _JSON_STRING.sub("0", _JSON_ESCAPE.sub("", text))  # linear: no backtracking on any input
+    for _ in range(max_depth + 1):
+        flat, replaced = _JSON_INNERMOST.subn("0", flat)
+        if not replaced:
+            return False  # nothing left to unwrap (unmatched brackets are the JSON parser's to report)
+    return True
 
 
 class _Checker:
@@ -302,20 +342,34 @@ class Policy:
     # ------------------------------------------------------------------ reading
 
     @classmethod
-    def load(cls, path) -> "Policy":
-        """Read a policy file written by ``tdlab export``; :class:`PolicyError` if it is bad."""
+    def load(cls, path, max_bytes: int = MAX_POLICY_BYTES) -> "Policy":
+        """Read a policy file written by ``tdlab export``; :class:`PolicyError` if it is bad.
+
+        The file is untrusted: at most ``max_bytes`` bytes are read (a larger file
+        is refused before it is loaded), it must be UTF-8 (a bad byte is reported
+        with its offset), and its brackets may nest at most
+        :data:`MAX_POLICY_DEPTH` deep (checked before the JSON parser runs).
+        """
         source = str(path)
         try:
-            with open(path, encoding="utf-8") as handle:
-                text = handle.read()
+            with open(path, "rb") as handle:
+                raw = handle.read(max_bytes + 1)
         except OSError as exc:
-            raise PolicyError("{}: cannot read the policy file ({})".format(source, exc.strerror or exc)) from exc
+            raise PolicyError("{}: cannot read the policy file ({})".format(source, exc.strerror or exc)) from None
+        if len(raw) > max_bytes:
+            raise PolicyError("{}: larger than {} bytes, the limit for a policy file (Policy.load(path, "
+                              "max_bytes=...) reads a larger one)".format(source, max_bytes))
+        try:
+            text = raw.decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise PolicyError("{}: not a text file ({})".format(source, exc.reason)) from exc
+            raise PolicyError("{}: not valid UTF-8 at byte {} ({}); a policy file is JSON text".format(
+                source, exc.start, exc.reason)) from None
+        if _nests_deeper(text, MAX_POLICY_DEPTH):
+            raise PolicyError("{}: not a policy file: JSON nested deeper than {} levels".format(source, MAX_POLICY_DEPTH))
         try:
             data = json.loads(text)
-        except ValueError as exc:  # json.JSONDecodeError, or an over-long integer
-            raise PolicyError("{}: not valid JSON ({})".format(source, exc)) from exc
+        except (ValueError, RecursionError) as exc:  # json.JSONDecodeError, or an over-long integer
+            raise PolicyError("{}: not valid JSON ({})".format(source, _shorten(str(exc)))) from None
         return cls(data, source)
 
     @classmethod

@@ -9,7 +9,7 @@ returns the agents (with their learned state) and an :class:`EpisodeLog`.
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -69,26 +69,59 @@ def uses_compiled(study, engine: Engine) -> bool:
     return available and engine != "python"
 
 
-def build_agents(configurations: list[Configuration], engine: Engine = "auto") -> tuple[list[Agent], list[bool]]:
-    """Every agent of the study (configuration-major), and whether each runs compiled."""
+class Spaces(NamedTuple):
+    """What a configuration's environment is, known before any agent is built."""
+
+    on_kernel: bool  # runs on the compiled engine
+    obs_dim: int
+    n_actions: int
+    n_discrete: int | None  # size of a Discrete observation space, else None
+    max_steps: int  # the step cap of an episode (the study's, else the environment's own)
+    n_stats: int  # per-episode statistics the environment records
+
+
+def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
+    """The spaces and step cap of a configuration's environment, refusing what cannot run.
+
+    An environment with no step cap of its own and no ``env.max_episode_steps``
+    is refused: an agent that never reaches a terminal state would never end
+    its episode, and the run would never finish.
+    """
     if engine not in ENGINES:
         raise UserError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
+    on_kernel = uses_compiled(study, engine)
+    spec = COMPILED_ENVS.get(study.env.id)
+    if on_kernel:
+        spec.params(study.env.id, study.env.kwargs)  # refuse unknown keyword arguments now
+        n_discrete = spec.n_discrete(study.env.kwargs) if spec.n_discrete else None
+        obs_dim, n_actions = spec.observation_dim(study.env.kwargs), spec.n_actions
+        cap = study.env.max_episode_steps or spec.default_max_episode_steps
+    else:
+        obs_dim, n_actions, n_discrete = _spaces(study)
+        cap = study.env.max_episode_steps or gym.spec(study.env.id).max_episode_steps
+        if cap is None:
+            raise UserError(f"env.max_episode_steps: {study.env.id} has no step cap of its own; set one, so that "
+                            "every episode ends even if the agent never reaches a terminal state")
+    _check_features(study, obs_dim, n_discrete)
+    return Spaces(on_kernel, obs_dim, n_actions, n_discrete, int(cap), len(spec.stats) if spec else 0)
+
+
+def build_agents(configurations: list[Configuration], engine: Engine = "auto",
+                 spaces: list[Spaces] | None = None) -> tuple[list[Agent], list[bool]]:
+    """Every agent of the study (configuration-major), and whether each runs compiled.
+
+    ``spaces`` (one per configuration, from :func:`configuration_spaces`) saves
+    making each environment again when the caller already has them.
+    """
+    if spaces is None:
+        spaces = [configuration_spaces(c.study, engine) for c in configurations]
     agents: list[Agent] = []
     compiled: list[bool] = []
-    for configuration in configurations:
-        study = configuration.study
-        on_kernel = uses_compiled(study, engine)
-        if on_kernel:
-            spec = COMPILED_ENVS[study.env.id]
-            spec.params(study.env.id, study.env.kwargs)  # refuse unknown keyword arguments now
-            n_discrete = spec.n_discrete(study.env.kwargs) if spec.n_discrete else None
-            obs_dim, n_actions = spec.observation_dim(study.env.kwargs), spec.n_actions
-        else:
-            obs_dim, n_actions, n_discrete = _spaces(study)
-        _check_features(study, obs_dim, n_discrete)
-        for seed_index in range(study.seeds):
-            agents.append(make_agent(len(agents), seed_index, configuration, obs_dim, n_actions, n_discrete))
-            compiled.append(on_kernel)
+    for configuration, space in zip(configurations, spaces):
+        for seed_index in range(configuration.study.seeds):
+            agents.append(make_agent(len(agents), seed_index, configuration, space.obs_dim, space.n_actions,
+                                     space.n_discrete))
+            compiled.append(space.on_kernel)
     return agents, compiled
 
 

@@ -14,7 +14,6 @@ The thesis arena ships as ``maps/thesis.yaml`` and is the default.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -24,6 +23,8 @@ from typing import Any
 import yaml
 
 from tdlab.errors import UserError
+from tdlab.excerpt import excerpt
+from tdlab.reading import MAP_LIMITS, read_data_file
 
 DEFAULT_MAP = "thesis"
 
@@ -56,16 +57,16 @@ def inside(a, width: float, height: float) -> bool:
 
 def _number(value: Any, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise UserError(f"{key}: needs a finite number (got {value!r})")
+        raise UserError(f"{key}: needs a finite number (got {excerpt(value)})")
     return float(value)
 
 
 def _rect(value: Any, key: str) -> tuple[float, float, float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 4:
-        raise UserError(f"{key}: a rectangle is [x, y, width, height] (got {value!r})")
+        raise UserError(f"{key}: a rectangle is [x, y, width, height] (got {excerpt(value)})")
     x, y, w, h = (_number(v, f"{key}") for v in value)
     if w <= 0 or h <= 0:
-        raise UserError(f"{key}: width and height must be > 0 (got {value!r})")
+        raise UserError(f"{key}: width and height must be > 0 (got {excerpt(value)})")
     return (x, y, w, h)
 
 
@@ -76,37 +77,37 @@ def parse_arena(data: Any, origin: str = "map") -> Arena:
     allowed = {"arena", "walls", "target", "target_point", "start", "car"}
     for key in data:
         if key not in allowed:
-            raise UserError(f"{origin}: unknown key {key!r} (a map has {', '.join(sorted(allowed))})")
+            raise UserError(f"{origin}: unknown key {excerpt(key)} (a map has {', '.join(sorted(allowed))})")
     for key in ("arena", "walls", "target", "start"):
         if key not in data:
-            raise UserError(f"{origin}: required key {key!r} is missing")
+            raise UserError(f"{origin}: required key {excerpt(key)} is missing")
     arena = data["arena"]
     if not isinstance(arena, dict):
-        raise UserError(f"{origin}.arena: needs {{width, height}} (got {arena!r})")
+        raise UserError(f"{origin}.arena: needs {{width, height}} (got {excerpt(arena)})")
     width = _number(arena.get("width"), f"{origin}.arena.width")
     height = _number(arena.get("height"), f"{origin}.arena.height")
     if width <= 0 or height <= 0:
-        raise UserError(f"{origin}.arena: width and height must be > 0 (got {arena!r})")
+        raise UserError(f"{origin}.arena: width and height must be > 0 (got {excerpt(arena)})")
     walls = data["walls"]
     if not isinstance(walls, list):
-        raise UserError(f"{origin}.walls: needs a list of [x, y, width, height] (got {walls!r})")
+        raise UserError(f"{origin}.walls: needs a list of [x, y, width, height] (got {excerpt(walls)})")
     walls = tuple(_rect(w, f"{origin}.walls.{i}") for i, w in enumerate(walls))
     target = _rect(data["target"], f"{origin}.target")
     if not inside(target, width, height):
         raise UserError(f"{origin}.target: {list(target)} is not inside the {width:g}×{height:g} arena")
     point = data.get("target_point", [target[0] + target[2] / 2, target[1] + target[3] / 2])
     if not isinstance(point, (list, tuple)) or len(point) != 2:
-        raise UserError(f"{origin}.target_point: needs [x, y] (got {point!r})")
+        raise UserError(f"{origin}.target_point: needs [x, y] (got {excerpt(point)})")
     point = (_number(point[0], f"{origin}.target_point"), _number(point[1], f"{origin}.target_point"))
     car = data.get("car", {"width": 35, "height": 35})
     if not isinstance(car, dict):
-        raise UserError(f"{origin}.car: needs {{width, height}} (got {car!r})")
+        raise UserError(f"{origin}.car: needs {{width, height}} (got {excerpt(car)})")
     car_size = (_number(car.get("width"), f"{origin}.car.width"), _number(car.get("height"), f"{origin}.car.height"))
     if car_size[0] <= 0 or car_size[1] <= 0:
-        raise UserError(f"{origin}.car: width and height must be > 0 (got {car!r})")
+        raise UserError(f"{origin}.car: width and height must be > 0 (got {excerpt(car)})")
     start = data["start"]
     if not isinstance(start, dict):
-        raise UserError(f"{origin}.start: needs {{x, y, heading}} (got {start!r})")
+        raise UserError(f"{origin}.start: needs {{x, y, heading}} (got {excerpt(start)})")
     pose = (_number(start.get("x"), f"{origin}.start.x"), _number(start.get("y"), f"{origin}.start.y"),
             _number(start.get("heading", 0.0), f"{origin}.start.heading"))
     result = Arena(width, height, walls, target, point, pose, car_size)
@@ -130,11 +131,9 @@ def load_arena(source: str | Path | dict | None = None) -> Arena:
         return parse_arena(yaml.safe_load(text), f"map {DEFAULT_MAP}")
     path = Path(str(source))
     if not path.is_file():
-        raise UserError(f"env.map: no map file found at {str(path)!r}")
-    text = path.read_text()
+        raise UserError(f"env.map: no map file found at {excerpt(str(path))}")
     try:
-        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise UserError(f"env.map: {path} is not valid {'JSON' if path.suffix == '.json' else 'YAML'} "
-                        f"({str(exc).splitlines()[0]})") from None
+        data = read_data_file(path, MAP_LIMITS, "map file")  # bounded: size, UTF-8, nesting, aliases
+    except UserError as exc:
+        raise UserError(f"env.map: {exc}") from None
     return parse_arena(data, f"map {path}")

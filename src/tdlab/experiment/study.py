@@ -14,11 +14,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
-import yaml
 from pydantic import ValidationError
 
 from tdlab.errors import UserError
+from tdlab.excerpt import excerpt, shorten
 from tdlab.experiment.config import Study
+from tdlab.reading import STUDY_LIMITS, load_yaml, read_text
 
 PRESET_PACKAGE = "tdlab.experiment"
 PRESET_FOLDER = "presets"
@@ -48,10 +49,7 @@ def preset_descriptions() -> dict[str, str]:
 
 # --------------------------------------------------------------------- reading
 def _parse_yaml(text: str, origin: str) -> dict:
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise UserError(f"{origin}: not valid YAML ({exc})".replace("\n", " ")) from None
+    data = load_yaml(text, origin, STUDY_LIMITS)  # bounded: size, nesting, alias expansion
     if not isinstance(data, dict):
         raise UserError(f"{origin}: a study must be a YAML mapping of keys, got {type(data).__name__}")
     return data
@@ -69,11 +67,7 @@ def read_study(source: str | Path | dict | Study) -> dict:
     if text in presets and not path.exists():
         return _parse_yaml(presets[text].read_text(), f"preset {text}")
     if path.suffix in (".yaml", ".yml") or path.exists():
-        try:
-            content = path.read_text()
-        except OSError as exc:
-            raise UserError(f"{text}: cannot read the study file ({exc.strerror})") from None
-        return _parse_yaml(content, text)
+        return _parse_yaml(read_text(path, STUDY_LIMITS, "study file"), text)
     raise UserError(f"unknown preset or file '{text}' (presets: {', '.join(sorted(presets))})")
 
 
@@ -81,15 +75,12 @@ def read_study(source: str | Path | dict | Study) -> dict:
 def parse_assignment(text: str) -> tuple[str, Any]:
     """``'learner.alpha=0.01'`` → ``('learner.alpha', 0.01)``, the value parsed as YAML."""
     if "=" not in text:
-        raise UserError(f"--set {text!r}: expected KEY=VALUE, e.g. learner.alpha=0.01")
+        raise UserError(f"--set {excerpt(text)}: expected KEY=VALUE, e.g. learner.alpha=0.01")
     key, value = text.split("=", 1)
     key = key.strip()
     if not key:
-        raise UserError(f"--set {text!r}: the key before '=' is empty")
-    try:
-        return key, yaml.safe_load(value)
-    except yaml.YAMLError:
-        raise UserError(f"--set {key}: the value {value!r} is not valid YAML") from None
+        raise UserError(f"--set {excerpt(text)}: the key before '=' is empty")
+    return key, load_yaml(value, f"--set {excerpt(key)[1:-1]}", STUDY_LIMITS)
 
 
 def set_dotted(data: dict, key: str, value: Any) -> None:
@@ -98,7 +89,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
     if head == "grid" and rest:
         grid = data.setdefault("grid", {})
         if not isinstance(grid, dict):
-            raise UserError(f"grid: expected a mapping of dotted keys to lists, got {grid!r}")
+            raise UserError(f"grid: expected a mapping of dotted keys to lists, got {excerpt(grid)}")
         grid[rest] = value
         return
     node = data
@@ -108,7 +99,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
         if child is None:
             child = node[part] = {}
         if not isinstance(child, dict):
-            raise UserError(f"{'.'.join(parts[:depth + 1])}: is {child!r}, not a mapping, so {key} cannot be set")
+            raise UserError(f"{'.'.join(parts[:depth + 1])}: is {excerpt(child)}, not a mapping, so {key} cannot be set")
         node = child
     node[parts[-1]] = value
 
@@ -169,6 +160,7 @@ _TYPE_ERRORS = {"float_type", "float_parsing", "int_type", "int_parsing", "model
 
 def _describe(error: dict, raw: dict) -> str:
     where, _ = _location(error["loc"], raw)
+    where = shorten(where, 80)  # a key is user text too
     kind = error["type"]
     if kind == "extra_forbidden":
         return f"{where}: unknown key"
@@ -181,7 +173,7 @@ def _describe(error: dict, raw: dict) -> str:
         return message
     if kind == "value_error" and isinstance(error.get("input"), dict):
         return f"{where}: {message}"
-    return f"{where}: {message} (got {error.get('input')!r})"
+    return f"{where}: {message} (got {excerpt(error.get('input'))})"
 
 
 def validate(raw: dict, context: str = "") -> Study:
@@ -226,7 +218,7 @@ def expand(raw: dict) -> tuple[Study, list[Configuration]]:
     configurations: list[Configuration] = []
     for case_index, case in enumerate(cases):
         if not isinstance(case, dict):
-            raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {case!r}")
+            raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {excerpt(case)}")
         case = dict(case)
         case_label = case.pop("label", None)
         if raw.get("cases") and case_label is None:
@@ -238,7 +230,7 @@ def expand(raw: dict) -> tuple[Study, list[Configuration]]:
                 if key.startswith("grid.") or key in ("grid", "cases", "seeds", "seed", "name"):
                     raise UserError(f"{key}: cannot be varied by a grid or a case")
                 set_dotted(resolved, key, copy.deepcopy(value))
-            where = ", ".join(f"{k}={readable(v)!r}" for k, v in values.items())
+            where = ", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items())
             config = validate(resolved, context=f"in configuration ({where}): " if where else "")
             parts = [str(case_label)] if case_label is not None else []
             parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in zip(keys, combo)]

@@ -1,45 +1,90 @@
-"""Figures drawn from a run's tables, so ``tdlab plot DIR`` can redraw them without training."""
+"""Figures drawn from a run's tables, so ``tdlab plot DIR`` can redraw them without training.
+
+A run that degenerates (every agent diverged, no test episodes, no arrival)
+still gets every figure that has data.  A figure with nothing to draw raises
+:class:`~tdlab.plots.style.NoData` with the reason; :func:`plot_results`
+records it, writes the reasons to ``plots/skipped.txt`` and goes on with the
+next figure, so a run folder is always complete.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from tdlab.plots.learning_curves import plot_final_returns, plot_learning_curves
 from tdlab.plots.q_maps import plot_q_maps
+from tdlab.plots.style import NoData
 from tdlab.plots.success import plot_cumulative_successes, plot_test_success
 from tdlab.plots.value_heatmaps import plot_value_heatmaps
 from tdlab.plots.windowed import DEFAULT_WINDOW, plot_max_position, plot_windowed_returns
 
+#: The note of the figures a run folder does not have, and why.
+SKIPPED_FILE = "skipped.txt"
 
-def plot_results(results, folder: str | Path) -> list[Path]:
-    """Draw every figure of ``results`` into ``folder``; return the files written."""
+
+class Figures(list):
+    """The figure files written (a list of paths) and ``skipped``: figure name → why it was not drawn."""
+
+    def __init__(self):
+        super().__init__()
+        self.skipped: dict[str, str] = {}
+
+    def draw(self, name: str, make: Callable[[], object]) -> None:
+        """Draw one figure (or several: ``make`` may return a list of paths); a :class:`NoData` is noted."""
+        try:
+            made = make()
+        except NoData as reason:
+            self.skipped[name] = str(reason)
+            return
+        self.extend(made if isinstance(made, list) else [made])
+
+    def write_note(self, folder: Path) -> None:
+        """``skipped.txt``: one line per skipped figure; no file when none was skipped."""
+        note = folder / SKIPPED_FILE
+        if self.skipped:
+            folder.mkdir(parents=True, exist_ok=True)
+            note.write_text("".join(f"{name}: {why}\n" for name, why in self.skipped.items()))
+        elif note.exists():
+            note.unlink()
+
+
+def plot_results(results, folder: str | Path) -> Figures:
+    """Draw every figure of ``results`` that has data into ``folder``; return the files (and what was skipped)."""
     from tdlab.experiment.study import expand
 
     folder = Path(folder)
     hints = results.config.get("plots") or {}
     title = str(results.config.get("name", ""))
-    files = [
-        plot_learning_curves(results.episodes, results.agents, folder / "learning_curves.png",
-                             hints.get("learning_curves", {}), title, list(results.config.get("grid") or {})),
-        plot_final_returns(results.summary, folder / "final_returns.png", title),
-    ]
-    files.append(plot_windowed_returns(results.episodes, results.agents, folder / "windowed_returns.png",
-                                       int(hints.get("window", DEFAULT_WINDOW)), title))
+    episodes, agents, summary = results.episodes, results.agents, results.summary
+    figures = Figures()
+    figures.draw("learning_curves.png", lambda: plot_learning_curves(
+        episodes, agents, folder / "learning_curves.png", hints.get("learning_curves", {}), title,
+        list(results.config.get("grid") or {})))
+    figures.draw("final_returns.png", lambda: plot_final_returns(summary, folder / "final_returns.png", title))
+    figures.draw("windowed_returns.png", lambda: plot_windowed_returns(
+        episodes, agents, folder / "windowed_returns.png", int(hints.get("window", DEFAULT_WINDOW)), title))
     _, configurations = expand(results.config)
-    if "max_position" in results.episodes.columns:
+    if "max_position" in episodes.columns:
         goals = {c.index: goal_position(c.study) for c in configurations}
-        files.append(plot_max_position(results.episodes, results.agents,
-                                       {k: v for k, v in goals.items() if v is not None},
-                                       folder / "max_position.png", title))
-    if "success" in results.episodes.columns:
-        files.append(plot_cumulative_successes(results.episodes, results.agents,
-                                               folder / "cumulative_successes.png", title))
-        if "test_success_rate_mean" in results.summary.columns:
-            files.append(plot_test_success(results.summary, folder / "test_success_rate.png", title))
+        figures.draw("max_position.png", lambda: plot_max_position(
+            episodes, agents, {k: v for k, v in goals.items() if v is not None}, folder / "max_position.png", title))
+    if "success" in episodes.columns:
+        figures.draw("cumulative_successes.png", lambda: plot_cumulative_successes(
+            episodes, agents, folder / "cumulative_successes.png", title))
+        if "test_success_rate_mean" in summary.columns:
+            figures.draw("test_success_rate.png", lambda: plot_test_success(
+                summary, folder / "test_success_rate.png", title))
+        elif any(c.study.test_episodes == 0 for c in configurations):
+            figures.skipped["test_success_rate.png"] = "the study has no test episodes (test_episodes: 0)"
+        else:
+            figures.skipped["test_success_rate.png"] = "no agent reached the test phase (every seed diverged)"
     if results.snapshots:
-        files += plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}))
-        files += plot_q_maps(results, configurations, folder)
-    return files
+        figures.extend(plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}),
+                                           figures.skipped))
+        figures.extend(plot_q_maps(results, configurations, folder, figures.skipped))
+    figures.write_note(folder)
+    return figures
 
 
 def goal_position(study) -> float | None:
@@ -53,7 +98,7 @@ def goal_position(study) -> float | None:
     return float(spec.params(study.env.id, study.env.kwargs)[mountain_car.P_GOAL_POSITION])
 
 
-def plot_run(directory: str | Path) -> list[Path]:
+def plot_run(directory: str | Path) -> Figures:
     """Redraw the figures of a run folder from its files alone."""
     from tdlab.results import rundir
     from tdlab.results.results import Results

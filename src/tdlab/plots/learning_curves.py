@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import facet_keys, plt, save, short
+from tdlab.plots.style import NoData, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
@@ -46,6 +46,10 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     ``case`` column is the hue and only ``grid_keys`` make rows and columns.
     """
     hints = dict(hints or {})
+    train = episodes[episodes["phase"] == "train"]
+    healthy_train = train[train["agent"].isin(agents.loc[agents["diverged_episode"].isna(), "agent"])]
+    if healthy_train.empty:
+        raise NoData("every agent diverged, so no seed has a learning curve (agents.csv has the episode of each)")
     key_cols = [c for c in agents.columns if c not in ("agent", "seed", "config", "label", "diverged_episode")]
     if "case" in agents.columns:
         key_cols = ["case"] + [k for k in key_cols if grid_keys is not None and k in grid_keys]
@@ -56,7 +60,6 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     col_values = varying[col_key] if col_key else [None]
     fig, axes = plt.subplots(len(row_values), len(col_values), squeeze=False, sharex=True, sharey=True,
                              figsize=(4.2 * len(col_values) + 1.5, 3.0 * len(row_values) + 0.6))
-    train = episodes[episodes["phase"] == "train"]
     configs = agents.drop_duplicates("config")
     hue_values = list(dict.fromkeys(tuple(r) for r in configs[hue_keys].itertuples(index=False))) if hue_keys else [()]
     colours = plt.get_cmap("viridis" if len(hue_values) > 6 else "tab10")
@@ -96,17 +99,21 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
             ax.legend(fontsize=7, loc="best")
     n_seeds = agents.groupby("config").size().max()
     fig.suptitle(f"{title} — mean return over {n_seeds} seeds, 95% bootstrap band "
-                 f"(rolling mean over {smoothing_window(int(train['episode'].max()) + 1)} episodes)", fontsize=10)
+                 f"(rolling mean over {smoothing_window(int(healthy_train['episode'].max()) + 1)} episodes)",
+                 fontsize=10)
     fig.tight_layout()
     return save(fig, path)
 
 
 def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Path:
     """Final training return (and test return) of every configuration with its 95% CI."""
+    mean = summary["final_return_mean"].to_numpy(float)
+    tests = summary["test_return_mean"].to_numpy(float) if "test_return_mean" in summary else np.array([np.nan])
+    if not (np.isfinite(mean).any() or np.isfinite(tests).any()):
+        raise NoData("no configuration has a final or a test return: every seed diverged")
     labels = summary["label"].astype(str).tolist()
     y = np.arange(len(labels))
     fig, ax = plt.subplots(figsize=(7.5, 0.28 * len(labels) + 1.4))
-    mean = summary["final_return_mean"].to_numpy(float)
     err = np.vstack([mean - summary["final_return_ci_low"], summary["final_return_ci_high"] - mean])
     ax.errorbar(mean, y, xerr=np.nan_to_num(err), fmt="o", ms=4, capsize=2, label="training (last 10%)")
     if "test_return_mean" in summary:

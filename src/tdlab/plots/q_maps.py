@@ -26,7 +26,8 @@ def mean_q_grid(tables: list[np.ndarray], bins: list[int]) -> np.ndarray:
     return np.mean([t.reshape((t.shape[0], *bins)) for t in tables], axis=0)
 
 
-def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
+def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] | None = None) -> list[Path]:
+    """One figure per 2-D binned tabular configuration with snapshots; ``skipped`` receives the ones with no data."""
     moments = results.run.get("snapshots") or []
     written = []
     if len(moments) < 1:
@@ -44,7 +45,10 @@ def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
             tables = [t for t in tables if t is not None and np.isfinite(t).all()]
             grids.append(mean_q_grid(tables, bins) if tables else None)
         finite = [g for g in grids if g is not None]
+        name = f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"
         if not finite:
+            if skipped is not None:
+                skipped[name] = "no finite Q-table at the first or last snapshot: every seed diverged"
             continue
         n_actions = finite[0].shape[0]
         names = action_names(study.env.id, n_actions)
@@ -84,5 +88,5 @@ def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
             row[0].set_ylabel(labels[1])
         fig.suptitle(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: greedy cells",
                      fontsize=10)
-        written.append(save(fig, folder / f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"))
+        written.append(save(fig, folder / name))
     return written

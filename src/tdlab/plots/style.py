@@ -42,3 +42,7 @@ def facet_keys(varying: dict[str, list], hints: dict) -> tuple[str | None, str |
 def short(key: str) -> str:
     """The last part of a dotted key: the name a legend shows."""
     return key.rsplit(".", 1)[-1]
+
+
+class NoData(Exception):
+    """A figure has nothing to draw (e.g. every agent diverged); the message says why, for ``skipped.txt``."""

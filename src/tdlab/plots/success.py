@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import NoData, plt, save
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300
@@ -26,18 +26,27 @@ def cumulative_successes(train: pd.DataFrame) -> np.ndarray:
 
 
 def plot_cumulative_successes(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, title: str = "") -> Path:
-    train = episodes[episodes["phase"] == "train"]
+    """Arrivals so far per training episode; a seed that diverged is left out (its count would stop short)."""
+    healthy = agents.loc[agents["diverged_episode"].isna(), "agent"]
+    train = episodes[(episodes["phase"] == "train") & episodes["agent"].isin(healthy)]
+    if train.empty:
+        raise NoData("every agent diverged, so no seed has a count of arrivals over its training")
     configs = agents.drop_duplicates("config")
     fig, ax = plt.subplots(figsize=(8, 4.8))
     colours = plt.get_cmap("viridis" if len(configs) > 10 else "tab10")
     for i, (_, config) in enumerate(configs.iterrows()):
         mine = train[train["config"] == config["config"]]
+        colour = colours(i / max(1, len(configs) - 1)) if len(configs) > 10 else colours(i % 10)
+        n_div = int((agents["config"] == config["config"]).sum() - mine["agent"].nunique())
+        label = str(config["label"]) + (f" — {n_div} seeds diverged" if n_div else "")
+        if mine.empty:
+            ax.plot([], [], linestyle="none", marker="x", color=colour, label=label)
+            continue
         counts = cumulative_successes(mine)
         n = counts.shape[1]
         idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
         low, high = bootstrap_ci(counts[:, idx])
-        colour = colours(i / max(1, len(configs) - 1)) if len(configs) > 10 else colours(i % 10)
-        ax.plot(idx, counts[:, idx].mean(axis=0), color=colour, lw=1.4, label=str(config["label"]))
+        ax.plot(idx, counts[:, idx].mean(axis=0), color=colour, lw=1.4, label=label)
         ax.fill_between(idx, low, high, color=colour, alpha=0.2, lw=0)
     ax.set_xlabel("training episode")
     ax.set_ylabel("cumulative successes (arrivals)")
@@ -49,15 +58,17 @@ def plot_cumulative_successes(episodes: pd.DataFrame, agents: pd.DataFrame, path
 
 
 def plot_test_success(summary: pd.DataFrame, path: Path, title: str = "") -> Path:
-    labels = summary["label"].astype(str).tolist()
     rate = summary["test_success_rate_mean"].to_numpy(float)
+    if not np.isfinite(rate).any():
+        raise NoData("no configuration has test episodes: every seed diverged before the test phase")
+    labels = summary["label"].astype(str).tolist()
     err = np.vstack([rate - summary["test_success_rate_ci_low"], summary["test_success_rate_ci_high"] - rate])
     fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(labels) + 2), 4.0))
     x = np.arange(len(labels))
-    ax.bar(x, rate, color="tab:green", alpha=0.8)
+    ax.bar(x, np.nan_to_num(rate), color="tab:green", alpha=0.8)
     ax.errorbar(x, rate, yerr=np.nan_to_num(err), fmt="none", ecolor="black", capsize=3, lw=1)
     for xi, r in zip(x, rate):
-        ax.annotate(f"{r:.0%}", (xi, r), ha="center", va="bottom", fontsize=8, xytext=(0, 3),
+        ax.annotate("no test" if np.isnan(r) else f"{r:.0%}", (xi, 0 if np.isnan(r) else r), ha="center", va="bottom", fontsize=8, xytext=(0, 3),
                     textcoords="offset points")
     ax.set_xticks(x, labels, rotation=30 if len(labels) > 4 else 0, ha="right" if len(labels) > 4 else "center",
                   fontsize=8)

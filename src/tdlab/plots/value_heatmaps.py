@@ -31,8 +31,13 @@ def slug(text: str) -> str:
     return re.sub(r"[^a-zA-Z0-9]+", "-", text).strip("-").lower() or "config"
 
 
-def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | None = None) -> list[Path]:
-    """One figure per binned, tabular configuration with snapshots; returns the files written."""
+def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | None = None,
+                        skipped: dict[str, str] | None = None) -> list[Path]:
+    """One figure per binned, tabular configuration with snapshots; returns the files written.
+
+    A configuration whose every snapshot table holds a non-finite value (its
+    seeds diverged) has no figure; ``skipped`` (if given) receives why.
+    """
     hints = hints or {}
     moments = results.run.get("snapshots") or []
     written = []
@@ -52,7 +57,10 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
             tables = [t for t in tables if t is not None and np.isfinite(t).all()]
             maps.append(np.mean([value_map(t, bins, keep) for t in tables], axis=0) if tables else None)
         finite = [m for m in maps if m is not None]
+        name = f"value_heatmaps_{configuration.index:02d}_{slug(configuration.label)}.png"
         if not finite:
+            if skipped is not None:
+                skipped[name] = "no finite Q-table at any snapshot: every seed of this configuration diverged"
             continue
         vmin, vmax = min(float(m.min()) for m in finite), max(float(m.max()) for m in finite)
         if vmin == vmax:
@@ -77,5 +85,5 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
         averaged = ", ".join(labels[d].split(" (")[0] for d in range(len(bins)) if d not in keep)
         fig.suptitle(f"{configuration.label} — mean over {len(members)} seeds"
                      + (f", averaged over {averaged}" if averaged else ""), fontsize=10)
-        written.append(save(fig, folder / f"value_heatmaps_{configuration.index:02d}_{slug(configuration.label)}.png"))
+        written.append(save(fig, folder / name))
     return written

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.plots.learning_curves import curve
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import NoData, plt, save
 
 DEFAULT_WINDOW = 100
 
@@ -39,8 +39,13 @@ def _panels(n: int):
 
 
 def _per_configuration(episodes: pd.DataFrame, agents: pd.DataFrame):
-    """A figure with one panel per configuration, and ``(axes, [(ax, config row, its training episodes)])``."""
+    """A figure with one panel per configuration, and ``(axes, [(ax, config row, its training episodes)])``.
+
+    :class:`NoData` if no training episode finished at all (every agent diverged in its first one).
+    """
     train = episodes[episodes["phase"] == "train"]
+    if train.empty:
+        raise NoData("no training episode finished: every agent diverged in its first episode")
     configs = agents.drop_duplicates("config")
     fig, axes = _panels(len(configs))
     panels = [(ax, config, train[train["config"] == config["config"]])
@@ -52,13 +57,16 @@ def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pa
                           title: str = "") -> Path:
     fig, axes, panels = _per_configuration(episodes, agents)
     for ax, config, mine in panels:
+        ax.set_title(str(config["label"]), fontsize=9)
+        if mine.empty:
+            _nothing(ax, "no finished episode: every seed diverged in its first")
+            continue
         stats = window_stats(mine, window)
         x = stats.index.to_numpy()
         ax.fill_between(x, stats["min"], stats["max"], color="tab:blue", alpha=0.15, lw=0, label="min – max")
         ax.plot(x, stats["mean"], color="tab:blue", lw=1.5, label="average")
         ax.plot(x, stats["min"], color="tab:blue", lw=0.6, ls=":")
         ax.plot(x, stats["max"], color="tab:blue", lw=0.6, ls=":")
-        ax.set_title(str(config["label"]), fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
     for ax in axes:
@@ -70,21 +78,29 @@ def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pa
     return save(fig, path)
 
 
+def _nothing(ax, why: str) -> None:
+    """Say in an empty panel why it is empty."""
+    ax.text(0.5, 0.5, why, ha="center", va="center", fontsize=8, color="crimson", wrap=True, transform=ax.transAxes)
+
+
 def plot_max_position(episodes: pd.DataFrame, agents: pd.DataFrame, goals: dict[int, float], path: Path,
                       title: str = "") -> Path:
     """``max_position`` per training episode with the goal line, one panel per configuration."""
     fig, _, panels = _per_configuration(episodes, agents)
     for ax, config, mine in panels:
-        table = mine.pivot(index="agent", columns="episode", values="max_position").dropna().to_numpy()
-        if len(table):
+        healthy = mine[mine["agent"].isin(agents.loc[agents["diverged_episode"].isna(), "agent"])]
+        table = healthy.pivot(index="agent", columns="episode", values="max_position").dropna().to_numpy()
+        if not len(table):
+            _nothing(ax, "no seed finished its training: every seed diverged")
+        else:
             x, mean, low, high = curve(table)
             ax.plot(x, mean, color="tab:green", lw=1.3, label="furthest position (mean over seeds)")
             ax.fill_between(x, low, high, color="tab:green", alpha=0.2, lw=0)
         goal = goals.get(int(config["config"]))
         if goal is not None:
             ax.axhline(goal, color="crimson", ls="--", lw=1, label=f"goal {goal:g}")
-        rate = mine["success"].mean() if "success" in mine else np.nan
-        ax.set_title(f"{config['label']} — success {rate:.1%}", fontsize=9)
+        rate = mine["success"].mean() if "success" in mine and len(mine) else np.nan
+        ax.set_title(f"{config['label']} — success " + ("—" if np.isnan(rate) else f"{rate:.1%}"), fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
         ax.set_xlabel("training episode")

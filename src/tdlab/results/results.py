@@ -10,6 +10,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from tdlab.errors import UserError
+from tdlab.reading import STUDY_LIMITS, read_yaml
 from tdlab.results import rundir
 
 
@@ -56,7 +58,9 @@ class Results:
     def load(cls, directory: str | Path) -> "Results":
         """Read a run folder written by :meth:`save` (no pickle anywhere)."""
         path = rundir.require_run_folder(directory)
-        config = yaml.safe_load((path / rundir.CONFIG_FILE).read_text())
+        config = read_yaml(path / rundir.CONFIG_FILE, STUDY_LIMITS, "study file")  # untrusted: bounded
+        if not isinstance(config, dict):
+            raise UserError(f"{path / rundir.CONFIG_FILE}: a study must be a YAML mapping of keys")
         episodes = pd.read_parquet(path / rundir.EPISODES_FILE)
         agents = pd.read_csv(path / rundir.AGENTS_FILE)
         agents["diverged_episode"] = agents["diverged_episode"].astype("Int64")

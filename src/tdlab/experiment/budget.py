@@ -1,0 +1,330 @@
+"""What a run will need, estimated from its configurations before anything is allocated.
+
+A study of a few lines can ask for more than any machine has: ``--seeds
+100000000``, ``features.bins: [1000, 1000, 1000, 1000]`` (10¹² states per
+Q-table), ``episodes: 10**12``.  :func:`estimate` computes, from the validated
+configurations and their environments' spaces alone (no agent built, no table
+drawn), an upper estimate of
+
+- **memory**: every agent's Q-table or weights (×2: the agents' own arrays and
+  the engine's stacked copy) and random features; the snapshots; the episode
+  records (the engine's arrays, the log, and the episodes table, each one row
+  per agent and episode); a fixed overhead per agent (its Python objects);
+- **records on disk**: the run folder's files, uncompressed (the files are
+  compressed, so they are usually much smaller), plus room for the figures;
+- **agent-steps**: Σ over agents of (training + test episodes) × the step cap,
+  the most steps the run can take.
+
+:meth:`Budget.check_memory`, :meth:`Budget.check_disk` and
+:meth:`Budget.check_steps` refuse, with a :class:`~tdlab.errors.UserError` that
+names the keys behind the largest cost, a run that cannot fit in this
+machine's available memory (``MemAvailable``, and a cgroup's limit if lower),
+whose records cannot fit in the output folder's free disk space, or whose
+step bound is beyond :data:`MAX_AGENT_STEPS`.  On a machine where the detected
+numbers are wrong (or for a run that is meant for a larger machine), the
+environment variables ``TDLAB_MEMORY_LIMIT``, ``TDLAB_DISK_LIMIT`` (a size:
+``64GiB``, ``500GB``, ``2T``; ``none`` turns the check off) and
+``TDLAB_MAX_AGENT_STEPS`` (a number, or ``none``) replace them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from tdlab.errors import UserError
+from tdlab.excerpt import excerpt
+from tdlab.reading import size_text
+
+FLOAT = 8  # bytes of a float64 / int64
+#: Python objects of one agent (its dataclass, array headers, random stream, one table frame).
+AGENT_OVERHEAD = 8 * 1024
+#: Bytes per episode record in memory: return, length, ε (and one per statistic), in the engine's
+#: arrays and the log, then the episodes table's columns.
+RECORD_COLUMNS = 3
+TABLE_COLUMNS = 7  # agent, config, seed, phase, episode, return, length, epsilon: ~7 words
+#: Room kept for one figure: 8 per run, and 2 per configuration with snapshots (heatmaps, Q-maps).
+FIGURE_BYTES = 512 * 1024
+#: The most configurations a study may expand to (cases × the grid's cross product).
+MAX_CONFIGURATIONS = 10_000
+#: The most agent-steps a run may be bounded by: 10¹⁵ is months at 10⁸ agent-steps per second.
+MAX_AGENT_STEPS = 10**15
+#: Share of the available memory a run may plan to use (the rest: the interpreter, figures, the OS).
+MEMORY_SHARE = 0.85
+
+MEMORY_VARIABLE = "TDLAB_MEMORY_LIMIT"
+DISK_VARIABLE = "TDLAB_DISK_LIMIT"
+STEPS_VARIABLE = "TDLAB_MAX_AGENT_STEPS"
+
+
+# ------------------------------------------------------------------ the design's size
+def count_configurations(raw: dict) -> int | None:
+    """Cases × Π grid list lengths of a raw study, or None if its grid or cases are not yet well formed."""
+    grid, cases = raw.get("grid") or {}, raw.get("cases") or []
+    if not isinstance(grid, dict) or not isinstance(cases, list):
+        return None
+    if not all(isinstance(v, list) for v in grid.values()):
+        return None
+    return max(1, len(cases)) * math.prod(len(v) for v in grid.values())
+
+
+def check_design(raw: dict) -> None:
+    """Refuse a study whose grid and cases expand to more than :data:`MAX_CONFIGURATIONS` configurations.
+
+    Runs before the configurations are expanded and validated one by one, so
+    ten grid keys of ten values each are refused at once instead of building
+    10¹⁰ configurations.
+    """
+    n = count_configurations(raw)
+    if n is not None and n > MAX_CONFIGURATIONS:
+        grid = raw.get("grid") or {}
+        sizes = " × ".join([f"{len(raw.get('cases') or [])} cases"] * bool(raw.get("cases"))
+                           + [f"{len(v)} {k}" for k, v in grid.items()][:6])
+        raise UserError(f"grid: expands to {n:,} configurations ({sizes}), more than the limit of "
+                        f"{MAX_CONFIGURATIONS:,}; split the study or vary fewer keys at once")
+
+
+# ------------------------------------------------------------------ the estimate
+@dataclass(frozen=True)
+class Part:
+    """One cost of a run: what it is, its bytes, and the study keys that drive it."""
+
+    name: str
+    bytes: int
+    keys: str
+
+
+@dataclass(frozen=True)
+class Budget:
+    """What a run needs: memory, records on disk and agent-steps (upper estimates)."""
+
+    agents: int
+    configurations: int
+    memory: list[Part] = field(default_factory=list)
+    disk: list[Part] = field(default_factory=list)
+    agent_steps: int = 0
+    steps_keys: str = ""
+
+    @property
+    def memory_bytes(self) -> int:
+        return sum(p.bytes for p in self.memory)
+
+    @property
+    def disk_bytes(self) -> int:
+        return sum(p.bytes for p in self.disk)
+
+    def describe(self) -> str:
+        """One line for the start of a run: ``≈ 12.3 MiB of memory, ≤ 4.0 MiB on disk, ≤ 1.2e+06 agent-steps``."""
+        return (f"needs ≈ {size_text(self.memory_bytes)} of memory, ≤ {size_text(self.disk_bytes)} on disk, "
+                f"≤ {_count(self.agent_steps)} agent-steps")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The estimate as plain data (``run.json`` records it)."""
+        return {"memory_bytes": self.memory_bytes, "disk_bytes": self.disk_bytes, "agent_steps": self.agent_steps,
+                "memory": {p.name: p.bytes for p in self.memory}, "disk": {p.name: p.bytes for p in self.disk}}
+
+    # -------------------------------------------------------------- refusing
+    def check_memory(self, available: int | None = None) -> None:
+        """Refuse a run whose memory estimate exceeds this machine's available memory (see the module)."""
+        limit = _limit_from_environment(MEMORY_VARIABLE)
+        if limit is _OFF:
+            return
+        if limit is None:
+            limit = available if available is not None else int(MEMORY_SHARE * available_memory())
+            source = f"{MEMORY_SHARE:.0%} of this machine's available memory"
+        else:
+            source = f"{MEMORY_VARIABLE}"
+        if self.memory_bytes > limit:
+            top = max(self.memory, key=lambda p: p.bytes)
+            raise UserError(f"{top.keys}: the run needs ≈ {size_text(self.memory_bytes)} of memory, more than "
+                            f"{size_text(limit)} ({source}); {top.name} alone take ≈ {size_text(top.bytes)}. "
+                            f"Make them smaller, or on a larger machine set {MEMORY_VARIABLE}=SIZE")
+
+    def check_disk(self, target: str | Path) -> None:
+        """Refuse a run whose records cannot fit in the free space of ``target``'s file system."""
+        limit = _limit_from_environment(DISK_VARIABLE)
+        if limit is _OFF:
+            return
+        if limit is None:
+            limit, source = free_disk(target), f"free on the disk of {target}"
+        else:
+            source = DISK_VARIABLE
+        if self.disk_bytes > limit:
+            top = max(self.disk, key=lambda p: p.bytes)
+            raise UserError(f"{top.keys}: the run folder needs up to {size_text(self.disk_bytes)}, more than "
+                            f"{size_text(limit)} ({source}); {top.name} alone up to {size_text(top.bytes)}. "
+                            f"Make them smaller, choose another --out, or set {DISK_VARIABLE}=SIZE")
+
+    def check_steps(self) -> None:
+        """Refuse a run that may take more than :data:`MAX_AGENT_STEPS` agent-steps."""
+        limit = _limit_from_environment(STEPS_VARIABLE, sizes=False)
+        if limit is _OFF:
+            return
+        limit = MAX_AGENT_STEPS if limit is None else limit
+        if self.agent_steps > limit:
+            raise UserError(f"{self.steps_keys}: the run may take up to {_count(self.agent_steps)} agent-steps, "
+                            f"more than the limit of {_count(limit)} (months of computing); make them smaller, "
+                            f"or set {STEPS_VARIABLE}=N")
+
+
+def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
+    """The :class:`Budget` of a run: ``configurations`` with their ``spaces`` (one per configuration).
+
+    ``spaces[i]`` has ``obs_dim``, ``n_actions``, ``n_discrete`` (or None),
+    ``max_steps`` and ``n_stats`` (see :func:`tdlab.engine.configuration_spaces`).
+    """
+    agents = tables = units = snapshots = rows = steps = 0
+    width = 0
+    largest: dict[str, tuple[int, Any]] = {}  # cost → (its size, the study of the configuration that costs most)
+
+    def note(cost: str, size: int, study) -> None:
+        if cost not in largest or size > largest[cost][0]:
+            largest[cost] = (size, study)
+
+    n_stats = max([s.n_stats for s in spaces] + [0])
+    tabular = linear = False
+    for configuration, space in zip(configurations, spaces):
+        study = configuration.study
+        n = study.seeds
+        features = study.features
+        if features.kind == "random_units":
+            n_features = len(features.scales) * features.units_per_scale
+            per_agent_units = n_features * (space.obs_dim + 1)
+            linear = True
+        else:
+            n_features = math.prod(features.bins) if features.kind == "bins" else (space.n_discrete or 1)
+            per_agent_units = 0
+            tabular = True
+        w = space.n_actions * n_features
+        episodes = study.episodes + study.test_episodes
+        agents += n
+        tables += n * w
+        units += n * per_agent_units
+        snapshots += n * len(study.snapshot_moments()) * w
+        rows += n * episodes
+        steps += n * episodes * space.max_steps
+        width = max(width, episodes)
+        note("tables", w, study)
+        note("records", episodes, study)
+        note("steps", episodes * space.max_steps, study)
+    n_keys = len({k for c in configurations for k in c.values})
+    n_snapshot_configs = sum(1 for c in configurations if c.study.snapshots)
+    table_name = "Q-tables" if tabular and not linear else "weights" if linear and not tabular else "Q-tables and weights"
+    table_keys = "features.bins" if tabular and not linear else "features.units_per_scale, features.scales"
+    if tabular and linear:
+        table_keys = "features.bins, features.units_per_scale"
+
+    def named(keys: str, cost: str) -> str:
+        """``"episodes, seeds"`` → ``"episodes=20000, seeds=100000000"`` with the costliest configuration's values."""
+        if not largest:
+            return keys
+        study = largest[cost][1]
+        return ", ".join(f"{k}={excerpt(_value_of(study, k), 30)}" for k in keys.split(", "))
+
+    table_keys = named(f"{table_keys}, seeds", "tables")
+    record_keys = named("episodes, test_episodes, seeds", "records")
+    per_record = (RECORD_COLUMNS + n_stats) * FLOAT
+    per_row = (TABLE_COLUMNS + n_stats + n_keys) * FLOAT
+    memory = [
+        Part(table_name, 2 * tables * FLOAT, table_keys),
+        Part("random features", units * FLOAT, table_keys),
+        Part("snapshots", snapshots * FLOAT, f"{named('snapshots', 'tables')}, {table_keys}"),
+        Part("episode records", 2 * agents * width * per_record + 2 * rows * per_row, record_keys),
+        Part("agents", agents * AGENT_OVERHEAD, named("seeds", "records")),
+    ]
+    disk = [
+        Part("episodes.parquet", rows * per_row, record_keys),
+        Part("learned.npz", (tables + units) * FLOAT, table_keys),
+        Part("snapshots.npz", snapshots * FLOAT, f"{named('snapshots', 'tables')}, {table_keys}"),
+        Part("agents.csv and figures", agents * 128 + FIGURE_BYTES * (2 * n_snapshot_configs + 8), named("seeds", "records")),
+    ]
+    return Budget(agents=agents, configurations=len(configurations), memory=memory, disk=disk, agent_steps=steps,
+                  steps_keys=named("episodes, test_episodes, env.max_episode_steps, seeds", "steps"))
+
+
+def _value_of(study, key: str):
+    """The value of dotted ``key`` in a validated study (None where it has none)."""
+    node: Any = study
+    for part in key.split("."):
+        node = getattr(node, part, None)
+    return node
+
+
+# ------------------------------------------------------------------ the machine
+def available_memory() -> int:
+    """Bytes of memory a new allocation can get: ``MemAvailable``, or the cgroup's room if that is less."""
+    candidates = []
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    candidates.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        with open("/sys/fs/cgroup/memory.max") as handle:
+            text = handle.read().strip()
+        if text != "max":
+            with open("/sys/fs/cgroup/memory.current") as handle:
+                candidates.append(int(text) - int(handle.read().strip()))
+    except (OSError, ValueError):
+        pass
+    if not candidates:
+        try:
+            candidates.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+            return 1 << 62
+    return max(0, min(candidates))
+
+
+def free_disk(target: str | Path) -> int:
+    """Free bytes on the file system that holds ``target`` (or its nearest existing parent)."""
+    path = Path(target).absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    try:
+        return shutil.disk_usage(path).free
+    except OSError:  # pragma: no cover - an unreadable mount: do not block the run on it
+        return 1 << 62
+
+
+# ------------------------------------------------------------------ sizes people write
+_OFF = object()
+_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "kib": 2**10, "m": 10**6, "mb": 10**6, "mib": 2**20,
+          "g": 10**9, "gb": 10**9, "gib": 2**30, "t": 10**12, "tb": 10**12, "tib": 2**40,
+          "p": 10**15, "pb": 10**15, "pib": 2**50}
+
+
+def parse_size(text: str, name: str = "size") -> int:
+    """``'64GiB'`` → 68719476736, ``'500GB'``, ``'2T'``, ``'1e12'``; a clear error otherwise."""
+    match = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]*)?(?:e[0-9]+)?)\s*([a-z]*)\s*", str(text).lower())
+    if not match or match.group(2) not in _UNITS:
+        raise UserError(f"{name}: expected a size such as 64GiB, 500GB or 2T, or 'none' (got {str(text)[:40]!r})")
+    value = float(match.group(1)) * _UNITS[match.group(2)]
+    if not math.isfinite(value):
+        raise UserError(f"{name}: {str(text)[:40]!r} is too large; use 'none' to turn the check off")
+    return int(value)
+
+
+def _limit_from_environment(variable: str, sizes: bool = True):
+    """The override in ``variable``: a number of bytes (or of steps), ``_OFF`` for ``none``, None if unset."""
+    text = os.environ.get(variable, "").strip()
+    if not text:
+        return None
+    if text.lower() in ("none", "off", "unlimited"):
+        return _OFF
+    if sizes:
+        return parse_size(text, variable)
+    try:
+        return int(float(text))
+    except (ValueError, OverflowError):
+        raise UserError(f"{variable}: expected a number of agent-steps or 'none' (got {text[:40]!r})") from None
+
+
+def _count(n: int) -> str:
+    return f"{n:,}" if n < 10**7 else f"{n:.2e}"
