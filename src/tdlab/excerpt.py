@@ -16,7 +16,7 @@ from typing import Any
 #: Longest excerpt of a value in a message, in characters.
 MAX_EXCERPT = 60
 #: Longest message a user sees (the CLI cuts a longer one in the middle).
-MAX_MESSAGE = 400
+MAX_MESSAGE = 300
 
 _REPR = reprlib.Repr()
 _REPR.maxlevel = 3

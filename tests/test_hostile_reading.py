@@ -1,0 +1,239 @@
+"""Hostile user files: every one is refused at once with a short message that names the file and the problem."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from tdlab.cli import app
+from tdlab.envs.arena import load_arena
+from tdlab.errors import UserError
+from tdlab.excerpt import MAX_MESSAGE, excerpt, shorten_message
+from tdlab.reading import MAP_LIMITS, STUDY_LIMITS, json_depth_exceeds, load_yaml, read_yaml
+from tdlab.runtime import MAX_POLICY_DEPTH, Policy, PolicyError
+
+from conftest import tiny_linear_study
+
+runner = CliRunner()
+
+#: A few hundred bytes that expand to 9⁸ ≈ 4.3·10⁷ strings.
+ALIAS_BOMB = "".join(
+    f"{name}: &{name} [{', '.join([f'*{prev}'] * 9) if prev else ', '.join(['x'] * 9)}]\n"
+    for prev, name in zip([None, "a", "b", "c", "d", "e", "f", "g"], "abcdefgh")
+) + "name: *h\n"
+
+
+def refusal(args: list[str]) -> str:
+    """Run the CLI; assert it refused (exit 2, no traceback, one short message) and return the message."""
+    started = time.perf_counter()
+    result = runner.invoke(app, args)
+    elapsed = time.perf_counter() - started
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
+    message = result.output.strip()
+    assert message.startswith("error:") and "Traceback" not in message, message
+    assert len(message) <= MAX_MESSAGE + len("error: "), message
+    return message, elapsed
+
+
+def test_an_alias_bomb_is_refused_in_milliseconds_with_a_short_message(tmp_path):
+    assert len(ALIAS_BOMB) < 400
+    path = tmp_path / "bomb.yaml"
+    path.write_text(ALIAS_BOMB)
+    message, elapsed = refusal(["run", str(path), "--out", str(tmp_path / "run")])
+    assert "bomb.yaml" in message and "expands to more than 100,000 values" in message and "line" in message
+    assert elapsed < 1.0
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_study_that_is_not_utf8_names_the_file_and_the_byte_offset(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes("name: café\n".encode("latin-1"))
+    message, _ = refusal(["run", str(path)])
+    assert "latin1.yaml" in message and "not valid UTF-8 at byte 9" in message
+
+
+def test_a_byte_order_mark_is_fine(tmp_path):
+    path = tmp_path / "bom.yaml"
+    path.write_bytes(b"\xef\xbb\xbfname: x\n")
+    assert read_yaml(path, STUDY_LIMITS, "study file") == {"name": "x"}
+
+
+def test_a_study_file_over_the_size_limit_is_refused_before_it_is_read_whole(tmp_path):
+    path = tmp_path / "huge.yaml"
+    with open(path, "w") as handle:
+        handle.write("name: x\ndescription: '")
+        handle.write("y" * (STUDY_LIMITS.max_bytes + 10))
+        handle.write("'\n")
+    message, elapsed = refusal(["run", str(path)])
+    assert "larger than 1.0 MiB" in message and "huge.yaml" in message
+    assert elapsed < 1.0
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("a: " + "[" * 40 + "]" * 40, "nested deeper than 32 levels"),
+    ("a: &x [1, *x]", "recursive structure"),
+    ("a: *nowhere", "used before its anchor"),
+    ("name: a\nname: b", "key 'name' appears twice"),
+    ("seeds: " + "9" * 5000, "a value cannot be read"),
+    ("a: !!python/object/apply:os.system [ls]", "could not determine a constructor"),
+    ("a: 1\n---\nb: 2", "not valid YAML"),
+    ("a: [1, 2", "not valid YAML"),
+    ("a: \x07", "not valid YAML"),
+])
+def test_hostile_yaml_is_refused_with_the_reason(text, expected):
+    with pytest.raises(UserError, match=expected) as caught:
+        load_yaml(text, "study.yaml")
+    assert str(caught.value).startswith("study.yaml: ") and len(str(caught.value)) < MAX_MESSAGE
+
+
+def test_aliases_that_expand_little_are_read_as_usual():
+    assert load_yaml("base: &b {alpha: 0.1}\nother: *b\n", "t") == {"base": {"alpha": 0.1}, "other": {"alpha": 0.1}}
+
+
+def test_an_alias_bomb_in_a_set_value_is_refused(tmp_path):
+    study = tmp_path / "s.yaml"
+    study.write_text(yaml.safe_dump(tiny_linear_study()))
+    assert load_yaml("[&a [x, x], *a, *a]", "--set description") == [["x", "x"]] * 3  # a few aliases are fine
+    flow = "{" + ", ".join(line.replace(": ", ": ", 1) for line in ALIAS_BOMB.strip().splitlines()) + "}"
+    message, elapsed = refusal(["run", str(study), "--set", f"description={flow}"])
+    assert "--set description" in message and "expands to more than" in message
+    assert elapsed < 1.0
+
+
+def test_a_validation_error_quotes_only_an_excerpt_of_a_huge_value(tmp_path):
+    study = tiny_linear_study()
+    study["name"] = list(range(50_000))
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(study))
+    message, elapsed = refusal(["run", str(path)])
+    assert message.startswith("error: name:") and "[0, 1, 2, 3, ...]" in message
+    assert elapsed < 3.0
+
+
+def test_an_unknown_key_of_megabyte_length_is_named_by_its_beginning(tmp_path):
+    study = tiny_linear_study()
+    study["k" * 500_000] = 1
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(study))
+    message, _ = refusal(["run", str(path)])
+    assert "kkkk" in message and "unknown key" in message
+
+
+def test_excerpts_are_short_and_fast_whatever_the_value():
+    shared = ["x"] * 10
+    for _ in range(7):
+        shared = [shared] * 10  # 10⁸ strings behind a few hundred list objects
+    started = time.perf_counter()
+    assert len(excerpt(shared)) <= 60
+    assert len(excerpt("y" * 10**7)) <= 60
+    assert time.perf_counter() - started < 0.5
+    long = "a" * 1000 + " middle " + "z" * 1000
+    cut = shorten_message(long)
+    assert len(cut) <= MAX_MESSAGE and cut.startswith("aaa") and cut.endswith("zzz")
+
+
+# ----------------------------------------------------------------------------- map files
+
+
+def test_hostile_map_files_are_refused_with_the_file_named(tmp_path):
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text(ALIAS_BOMB)
+    latin = tmp_path / "latin.yaml"
+    latin.write_bytes(b"arena: {width: 800}\nwalls: [] # \xe9t\xe9\n")
+    deep = tmp_path / "deep.json"
+    deep.write_text('{"walls": ' + "[" * 100 + "]" * 100 + "}")
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"#" * (MAP_LIMITS.max_bytes + 1))
+    cases = [(bomb, "expands to more than"), (latin, "not valid UTF-8 at byte 32"), (deep, "nested deeper than 16"),
+             (big, "larger than 4.0 MiB")]
+    for path, expected in cases:
+        started = time.perf_counter()
+        with pytest.raises(UserError, match=expected) as caught:
+            load_arena(path)
+        assert time.perf_counter() - started < 1.0
+        assert str(caught.value).startswith(f"env.map: {path}") and len(str(caught.value)) < MAX_MESSAGE
+
+
+def test_a_map_error_quotes_an_excerpt_of_the_bad_value(tmp_path):
+    path = tmp_path / "m.yaml"
+    data = yaml.safe_load(open(__import__("tdlab").envs.arena.__file__.replace("arena.py", "maps/thesis.yaml")))
+    data["walls"][2] = list(range(100_000))
+    path.write_text(json.dumps(data))
+    path = path.rename(tmp_path / "m.json")
+    with pytest.raises(UserError, match=r"walls\.2: a rectangle is \[x, y, width, height\] \(got \[0, 1, 2, 3, \.\.\.\]\)"):
+        load_arena(path)
+
+
+def test_a_map_given_in_a_study_is_read_with_the_same_limits(tmp_path):
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text(ALIAS_BOMB)
+    study = {"name": "m", "env": {"id": "tdlab/CollisionAvoidance-v0", "map": str(bomb), "max_episode_steps": 5},
+             "features": {"kind": "bins", "preset": "thesis"}, "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 0.9},
+             "episodes": 2, "seeds": 1}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(study))
+    message, _ = refusal(["run", str(path), "--out", str(tmp_path / "run")])
+    assert "env.map" in message and "expands to more than" in message
+
+
+def test_a_run_folders_config_is_read_with_the_study_limits(tmp_path):
+    folder = tmp_path / "run"
+    folder.mkdir()
+    for name in ("episodes.parquet", "agents.csv", "run.json"):
+        (folder / name).write_text("")
+    (folder / "config.yaml").write_text(ALIAS_BOMB)
+    message, _ = refusal(["plot", str(folder)])
+    assert "config.yaml" in message and "expands to more than" in message
+
+
+# ----------------------------------------------------------------------------- policy files
+
+
+def small_policy() -> dict:
+    return {"format": "tdlab-policy", "version": 1, "tdlab_version": "0.1.0", "env_id": "MountainCar-v0",
+            "study": "s", "agent": 0, "observation": ["position", "velocity"], "n_actions": 2,
+            "action_names": ["left", "right"],
+            "features": {"kind": "bins", "bins": [2, 2], "low": [-1.2, -0.07], "high": [0.6, 0.07]},
+            "q_table": [[0.0, 1.0], [1.0, 0.0], [0.5, 0.5], [0.0, 0.0]]}
+
+
+def test_hostile_policy_files_are_refused_with_the_file_named(tmp_path):
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(small_policy()))
+    assert Policy.load(good).act([0.0, 0.0]) in (0, 1)
+    with pytest.raises(PolicyError, match="larger than 100 bytes"):
+        Policy.load(good, max_bytes=100)
+    latin = tmp_path / "latin.json"
+    latin.write_bytes(json.dumps(small_policy()).replace('"s"', '"\u00e9"').encode("latin-1"))
+    with pytest.raises(PolicyError, match=r"latin\.json: not valid UTF-8 at byte \d+"):
+        Policy.load(latin)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    started = time.perf_counter()
+    with pytest.raises(PolicyError, match=f"nested deeper than {MAX_POLICY_DEPTH} levels"):
+        Policy.load(deep)
+    assert time.perf_counter() - started < 1.0
+
+
+def test_the_depth_check_is_linear_on_inputs_built_to_make_a_regex_backtrack():
+    for text in ['"\\' * 300_000, '"' * 300_001, "[" * 300_000, '{"a": "' + "[" * 300_000 + '"}']:
+        started = time.perf_counter()
+        json_depth_exceeds(text, 8)
+        assert time.perf_counter() - started < 0.5
+    assert json_depth_exceeds("[" * 9 + "]" * 9, 8) and not json_depth_exceeds("[" * 8 + "]" * 8, 8)
+    assert not json_depth_exceeds('{"a": "[[[[[[[[[[[[", "b": "\\"]]]"}', 2)
+
+
+def test_a_policy_error_quotes_an_excerpt_of_a_huge_value(tmp_path):
+    data = small_policy()
+    data["study"] = list(range(100_000))
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(PolicyError) as caught:
+        Policy.load(path)
+    assert "study: must be a string (got [0, 1, 2, 3, ...])" in str(caught.value) and len(str(caught.value)) < 200
