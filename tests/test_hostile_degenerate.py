@@ -132,3 +132,27 @@ def test_diverged_snapshots_skip_only_their_own_heatmaps(tmp_path):
     assert any(k.startswith("value_heatmaps_01") for k in skipped), skipped
     assert any(p.name.startswith("value_heatmaps_00") for p in (out / "plots").glob("*.png"))
     assert rundir.is_run_folder(out)
+
+
+def test_finite_values_too_large_to_draw_are_noted_not_drawn(tmp_path):
+    # Q₀ = 1e308 is finite (no divergence) but beyond what matplotlib's axes can scale.
+    path = tmp_path / "s.yaml"
+    study = {"name": "car", "env": {"id": "MountainCar-v0", "max_episode_steps": 5},
+             "features": {"kind": "bins", "bins": [3, 3], "low": [-1.2, -0.07], "high": [0.6, 0.07]},
+             "learner": {"kind": "tabular", "alpha": 1e-300, "gamma": 0.9, "q_init": 1e308}, "episodes": 2,
+             "seeds": 1, "snapshots": [0, "end"]}
+    path.write_text(yaml.safe_dump(study))
+    out = tmp_path / "run"
+    run_cli(["run", str(path), "--out", str(out)])
+    skipped = complete(out)
+    assert "too large to draw" in skipped["value_heatmaps_00_car.png"]
+    assert "learning_curves.png" not in skipped and (out / "plots" / "learning_curves.png").is_file()
+    # Returns beyond ±1e300 (a hostile reward) are noted the same way.
+    chain = {"name": "chain", "env": {"id": "tdlab/Chain-v0", "n_states": 3, "goal_reward": 1e305,
+                                      "max_episode_steps": 10},
+             "features": {"kind": "discrete"}, "learner": {"kind": "tabular", "alpha": 0.5, "gamma": 0.9},
+             "episodes": 3, "seeds": 2}
+    path.write_text(yaml.safe_dump(chain))
+    run_cli(["run", str(path), "--out", str(tmp_path / "chain")])
+    skipped = complete(tmp_path / "chain")
+    assert "cannot be drawn" in skipped["learning_curves.png"] and "cannot be drawn" in skipped["final_returns.png"]

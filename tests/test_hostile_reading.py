@@ -237,3 +237,26 @@ def test_a_policy_error_quotes_an_excerpt_of_a_huge_value(tmp_path):
     with pytest.raises(PolicyError) as caught:
         Policy.load(path)
     assert "study: must be a string (got [0, 1, 2, 3, ...])" in str(caught.value) and len(str(caught.value)) < 200
+
+
+# ----------------------------------------------------------------------------- run folders
+
+
+def test_a_damaged_run_folder_is_refused_naming_the_damaged_file(tmp_path):
+    import shutil
+
+    study = tmp_path / "s.yaml"
+    study.write_text(yaml.safe_dump(tiny_linear_study(episodes=4, seeds=1, grid={})))
+    good = tmp_path / "good"
+    assert runner.invoke(app, ["run", str(study), "--out", str(good), "--no-plots"]).exit_code == 0
+    damages = {"episodes.parquet": b"garbage", "agents.csv": b"a,b\n1,2\n", "run.json": b"{",
+               "learned.npz": b"not a zip", "summary.csv": b"\x00\x01\x02"}
+    for name, content in damages.items():
+        folder = tmp_path / f"damaged-{name}"
+        shutil.copytree(good, folder)
+        (folder / name).write_bytes(content)
+        message, _ = refusal(["plot", str(folder)])
+        assert f"{name}:" in message, message
+    message, _ = refusal(["export", str(tmp_path / "damaged-learned.npz"), "--agent", "0",
+                          "--out", str(tmp_path / "p.json")])
+    assert "learned.npz" in message and not (tmp_path / "p.json").exists()

@@ -58,6 +58,10 @@ N_PARAMS = 1
 
 def make_params(sutton_barto_reward: bool = False) -> np.ndarray:
     """The kernel's parameter vector, from Gymnasium's keyword arguments."""
+    from tdlab.errors import UserError
+
+    if not isinstance(sutton_barto_reward, bool):
+        raise UserError(f"env.sutton_barto_reward: needs true or false (got {str(sutton_barto_reward)[:40]!r})")
     params = np.zeros(N_PARAMS)
     params[P_SUTTON_BARTO_REWARD] = 1.0 if sutton_barto_reward else 0.0
     return params

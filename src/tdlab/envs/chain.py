@@ -16,6 +16,8 @@ termination on reaching the goal; truncation by the step cap (default 100).
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 from numba import njit
@@ -38,11 +40,14 @@ def make_params(n_states: int = 10, goal_reward: float = 1.0, step_reward: float
     """The kernel's parameter vector, from the environment's keyword arguments."""
     from tdlab.errors import UserError
 
-    if int(n_states) != n_states or n_states < 2:
-        raise UserError(f"env.n_states: needs a whole number ≥ 2 (got {n_states!r})")
+    from tdlab.excerpt import excerpt
+
+    if isinstance(n_states, bool) or not isinstance(n_states, (int, float)) or not (
+            math.isfinite(n_states) and int(n_states) == n_states and n_states >= 2):
+        raise UserError(f"env.n_states: needs a whole number ≥ 2 (got {excerpt(n_states)})")
     for name, value in (("goal_reward", goal_reward), ("step_reward", step_reward)):
-        if not np.isfinite(value):
-            raise UserError(f"env.{name}: needs a finite number (got {value!r})")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise UserError(f"env.{name}: needs a finite number (got {excerpt(value)})")
     return np.array([float(n_states), float(goal_reward), float(step_reward)])
 
 

@@ -54,7 +54,15 @@ class CompiledEnv:
             if key not in self.kwargs:
                 accepted = ", ".join(self.kwargs) or "none"
                 raise UserError(f"env.{key}: {env_id} takes no keyword '{key}' (accepted: {accepted})")
-        return self.make_params(**kwargs)
+        try:
+            return self.make_params(**kwargs)
+        except (TypeError, ValueError, OverflowError) as exc:  # a value of the wrong type that a check missed
+            if isinstance(exc, UserError):
+                raise
+            from tdlab.excerpt import shorten
+
+            raise UserError(f"env: {env_id} cannot be made with {', '.join(kwargs) or 'its defaults'} "
+                            f"({shorten(str(exc), 100)})") from None
 
 
 _CARTPOLE = dict(

@@ -8,8 +8,9 @@ drawn), an upper estimate of
 
 - **memory**: every agent's Q-table or weights (×2: the agents' own arrays and
   the engine's stacked copy) and random features; the snapshots; the episode
-  records (the engine's arrays, the log, and the episodes table, each one row
-  per agent and episode); a fixed overhead per agent (its Python objects);
+  records (the engine's arrays, the log, and the copies of the episodes table
+  alive at once, each one row per agent and episode); a fixed overhead per
+  agent (its Python objects) and per run (compiled kernels and libraries);
 - **records on disk**: the run folder's files, uncompressed (the files are
   compressed, so they are usually much smaller), plus room for the figures;
 - **agent-steps**: Σ over agents of (training + test episodes) × the step cap,
@@ -42,6 +43,12 @@ from tdlab.excerpt import excerpt
 from tdlab.reading import size_text
 
 FLOAT = 8  # bytes of a float64 / int64
+#: What a run loads beyond ``import tdlab`` whatever its size: compiled kernels, statistics, figures
+#: (measured ~50-70 MiB, see benchmarks/README.md).
+RUN_OVERHEAD = 96 * 2**20
+#: Copies of the episodes table alive at once (per-agent frames, their concatenation, the column
+#: reorder, the training rows the summary selects).
+TABLE_COPIES = 4
 #: Python objects of one agent (its dataclass, array headers, random stream, one table frame).
 AGENT_OVERHEAD = 8 * 1024
 #: Bytes per episode record in memory: return, length, ε (and one per statistic), in the engine's
@@ -234,8 +241,9 @@ def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
         Part(table_name, 2 * tables * FLOAT, table_keys),
         Part("random features", units * FLOAT, table_keys),
         Part("snapshots", snapshots * FLOAT, f"{named('snapshots', 'tables')}, {table_keys}"),
-        Part("episode records", 2 * agents * width * per_record + 2 * rows * per_row, record_keys),
+        Part("episode records", 2 * agents * width * per_record + TABLE_COPIES * rows * per_row, record_keys),
         Part("agents", agents * AGENT_OVERHEAD, named("seeds", "records")),
+        Part("compiled engine and libraries", RUN_OVERHEAD, "the run itself"),
     ]
     disk = [
         Part("episodes.parquet", rows * per_row, record_keys),

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import NoData, facet_keys, plt, save, short
+from tdlab.plots.style import MAX_DRAWABLE, NoData, drawable, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
@@ -50,6 +50,9 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     healthy_train = train[train["agent"].isin(agents.loc[agents["diverged_episode"].isna(), "agent"])]
     if healthy_train.empty:
         raise NoData("every agent diverged, so no seed has a learning curve (agents.csv has the episode of each)")
+    huge = set(healthy_train.loc[healthy_train["return"].abs() > MAX_DRAWABLE, "agent"])  # finite, yet undrawable
+    if huge and healthy_train["agent"].nunique() == len(huge):
+        raise NoData(f"every agent's returns go beyond ±{MAX_DRAWABLE:g}, which cannot be drawn")
     key_cols = [c for c in agents.columns if c not in ("agent", "seed", "config", "label", "diverged_episode")]
     if "case" in agents.columns:
         key_cols = ["case"] + [k for k in key_cols if grid_keys is not None and k in grid_keys]
@@ -76,11 +79,14 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                 colour = colours(hue_values.index(hue) / max(1, len(hue_values) - 1) if len(hue_values) > 6
                                  else hue_values.index(hue) % 10)
                 members = agents[agents["config"] == config["config"]]
-                healthy = members[members["diverged_episode"].isna()]
-                n_div = len(members) - len(healthy)
+                healthy = members[members["diverged_episode"].isna() & ~members["agent"].isin(huge)]
+                n_div = int(members["diverged_episode"].notna().sum())
+                n_huge = len(members) - len(healthy) - n_div
                 name = ", ".join(f"{short(k)}={v}" for k, v in zip(hue_keys, hue)) or str(config["label"])
                 if n_div:
                     name += f" — {n_div}/{len(members)} seeds diverged"
+                if n_huge:
+                    name += f" — {n_huge}/{len(members)} seeds beyond ±{MAX_DRAWABLE:g}"
                 if healthy.empty:
                     ax.plot([], [], linestyle="none", marker="x", color=colour, label=name)
                     continue
@@ -111,6 +117,8 @@ def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Pa
     tests = summary["test_return_mean"].to_numpy(float) if "test_return_mean" in summary else np.array([np.nan])
     if not (np.isfinite(mean).any() or np.isfinite(tests).any()):
         raise NoData("no configuration has a final or a test return: every seed diverged")
+    if not (drawable(mean[np.isfinite(mean)]) and drawable(tests[np.isfinite(tests)])):
+        raise NoData(f"a final or test return lies beyond ±{MAX_DRAWABLE:g}, which cannot be drawn")
     labels = summary["label"].astype(str).tolist()
     y = np.arange(len(labels))
     fig, ax = plt.subplots(figsize=(7.5, 0.28 * len(labels) + 1.4))

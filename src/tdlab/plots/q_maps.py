@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from tdlab.envs.labels import action_names, observation_labels
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import MAX_DRAWABLE, drawable, plt, save
 from tdlab.plots.value_heatmaps import slug
 
 POLICY_COLOURS = ["#4c72b0", "#dddddd", "#c44e52", "#55a868", "#8172b2", "#ccb974"]
@@ -42,13 +42,14 @@ def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] |
         grids = []
         for moment in chosen:
             tables = [results.snapshots.get(f"{a}/{moment['label']}") for a in members]
-            tables = [t for t in tables if t is not None and np.isfinite(t).all()]
+            tables = [t for t in tables if t is not None and drawable(t)]
             grids.append(mean_q_grid(tables, bins) if tables else None)
         finite = [g for g in grids if g is not None]
         name = f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"
         if not finite:
             if skipped is not None:
-                skipped[name] = "no finite Q-table at the first or last snapshot: every seed diverged"
+                skipped[name] = (f"neither the first nor the last snapshot has a Q-table that is finite and "
+                                 f"within ±{MAX_DRAWABLE:g} (the seeds diverged, or Q is too large to draw)")
             continue
         n_actions = finite[0].shape[0]
         names = action_names(study.env.id, n_actions)

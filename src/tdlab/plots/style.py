@@ -46,3 +46,16 @@ def short(key: str) -> str:
 
 class NoData(Exception):
     """A figure has nothing to draw (e.g. every agent diverged); the message says why, for ``skipped.txt``."""
+
+
+#: Largest magnitude a figure draws: matplotlib's axis and colour-bar arithmetic overflows near
+#: the float64 maximum (1.8e308), so values beyond this are reported instead of drawn.
+MAX_DRAWABLE = 1e300
+
+
+def drawable(values) -> bool:
+    """Whether every value is finite and within ±:data:`MAX_DRAWABLE` (an empty array is drawable)."""
+    import numpy as np
+
+    values = np.asarray(values, dtype=float)
+    return bool(np.isfinite(values).all() and (np.abs(values) <= MAX_DRAWABLE).all())

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tdlab.envs.labels import observation_labels
-from tdlab.plots.style import plt, save
+from tdlab.plots.style import MAX_DRAWABLE, drawable, plt, save
 
 
 def value_map(Q: np.ndarray, bins: list[int], keep: tuple[int, int]) -> np.ndarray:
@@ -54,13 +54,14 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
         maps = []
         for moment in moments:
             tables = [results.snapshots.get(f"{agent}/{moment['label']}") for agent in members]
-            tables = [t for t in tables if t is not None and np.isfinite(t).all()]
+            tables = [t for t in tables if t is not None and drawable(t)]
             maps.append(np.mean([value_map(t, bins, keep) for t in tables], axis=0) if tables else None)
         finite = [m for m in maps if m is not None]
         name = f"value_heatmaps_{configuration.index:02d}_{slug(configuration.label)}.png"
         if not finite:
             if skipped is not None:
-                skipped[name] = "no finite Q-table at any snapshot: every seed of this configuration diverged"
+                skipped[name] = (f"no snapshot has a Q-table that is finite and within ±{MAX_DRAWABLE:g} "
+                                 "(the seeds diverged, or Q is too large to draw)")
             continue
         vmin, vmax = min(float(m.min()) for m in finite), max(float(m.max()) for m in finite)
         if vmin == vmax:
@@ -76,7 +77,7 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
             ax.set_title(f"{title} (episode {moment['episode']})", fontsize=9)
             ax.set_xlabel(labels[keep[0]])
             if V is None:
-                ax.text(0.5, 0.5, "no finite Q-table", ha="center", va="center", transform=ax.transAxes)
+                ax.text(0.5, 0.5, "no drawable Q-table", ha="center", va="center", transform=ax.transAxes)
                 continue
             mesh = ax.pcolormesh(x_edges, y_edges, V.T, vmin=vmin, vmax=vmax, cmap="viridis", shading="flat")
         axes[0][0].set_ylabel(labels[keep[1]])

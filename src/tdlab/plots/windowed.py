@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.plots.learning_curves import curve
-from tdlab.plots.style import NoData, plt, save
+from tdlab.plots.style import MAX_DRAWABLE, NoData, drawable, plt, save
 
 DEFAULT_WINDOW = 100
 
@@ -55,6 +55,8 @@ def _per_configuration(episodes: pd.DataFrame, agents: pd.DataFrame):
 
 def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, window: int = DEFAULT_WINDOW,
                           title: str = "") -> Path:
+    if not drawable(episodes["return"]):
+        raise NoData(f"returns go beyond ±{MAX_DRAWABLE:g}, which cannot be drawn")
     fig, axes, panels = _per_configuration(episodes, agents)
     for ax, config, mine in panels:
         ax.set_title(str(config["label"]), fontsize=9)

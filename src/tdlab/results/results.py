@@ -11,6 +11,7 @@ import pandas as pd
 import yaml
 
 from tdlab.errors import UserError
+from tdlab.excerpt import shorten
 from tdlab.reading import STUDY_LIMITS, read_yaml
 from tdlab.results import rundir
 
@@ -61,12 +62,44 @@ class Results:
         config = read_yaml(path / rundir.CONFIG_FILE, STUDY_LIMITS, "study file")  # untrusted: bounded
         if not isinstance(config, dict):
             raise UserError(f"{path / rundir.CONFIG_FILE}: a study must be a YAML mapping of keys")
-        episodes = pd.read_parquet(path / rundir.EPISODES_FILE)
-        agents = pd.read_csv(path / rundir.AGENTS_FILE)
-        agents["diverged_episode"] = agents["diverged_episode"].astype("Int64")
+        episodes = _read_part(path / rundir.EPISODES_FILE, pd.read_parquet, EPISODE_COLUMNS)
+        agents = _read_part(path / rundir.AGENTS_FILE, pd.read_csv, AGENT_COLUMNS)
+        try:
+            agents["diverged_episode"] = agents["diverged_episode"].astype("Int64")
+        except (TypeError, ValueError):
+            raise UserError(f"{path / rundir.AGENTS_FILE}: diverged_episode must hold episode numbers") from None
         summary_path = path / rundir.SUMMARY_FILE
-        summary = pd.read_csv(summary_path) if summary_path.is_file() else pd.DataFrame()
-        run = rundir.read_json(path / rundir.RUN_FILE)
+        summary = _read_part(summary_path, pd.read_csv, SUMMARY_COLUMNS) if summary_path.is_file() else pd.DataFrame()
+        run = _read_part(path / rundir.RUN_FILE, rundir.read_json, ())
+        if not isinstance(run, dict):
+            raise UserError(f"{path / rundir.RUN_FILE}: expected a JSON object")
         return cls(config=config, episodes=episodes, agents=agents, summary=summary,
-                   learned=rundir.read_arrays(path / rundir.LEARNED_FILE), run=run,
-                   snapshots=rundir.read_arrays(path / rundir.SNAPSHOTS_FILE))
+                   learned=_read_part(path / rundir.LEARNED_FILE, rundir.read_arrays, ()), run=run,
+                   snapshots=_read_part(path / rundir.SNAPSHOTS_FILE, rundir.read_arrays, ()))
+
+
+#: Columns without which a table of a run folder cannot be used.
+EPISODE_COLUMNS = ("agent", "config", "seed", "phase", "episode", "return", "length")
+AGENT_COLUMNS = ("agent", "seed", "config", "label", "diverged_episode")
+SUMMARY_COLUMNS = ("config", "label", "seeds", "diverged", "final_return_mean", "final_return_ci_low",
+                   "final_return_ci_high")
+
+
+def _read_part(path: Path, read, columns):
+    """``read(path)``, with a damaged file reported as a :class:`UserError` naming it.
+
+    A run folder is a user's file too: it may be truncated, edited or not
+    written by tdlab at all.  Parquet, CSV, JSON and ``.npz`` readers raise
+    many exception types for that, so any of them becomes one short message.
+    """
+    try:
+        table = read(path)
+    except UserError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - pyarrow, pandas, zipfile, json: each has its own types
+        raise UserError(f"{path}: damaged or not written by tdlab ({type(exc).__name__}: "
+                        f"{shorten(str(exc), 100)})") from None
+    missing = [c for c in columns if c not in table.columns]
+    if missing:
+        raise UserError(f"{path}: not a tdlab table (no column {', '.join(missing)})")
+    return table
