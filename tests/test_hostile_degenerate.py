@@ -156,3 +156,30 @@ def test_finite_values_too_large_to_draw_are_noted_not_drawn(tmp_path):
     run_cli(["run", str(path), "--out", str(tmp_path / "chain")])
     skipped = complete(tmp_path / "chain")
     assert "cannot be drawn" in skipped["learning_curves.png"] and "cannot be drawn" in skipped["final_returns.png"]
+
+
+def test_plot_hints_are_validated_like_every_other_key(tmp_path):
+    from tdlab.errors import UserError
+    from tdlab.experiment.study import validate
+
+    base = tiny_linear_study()
+    for hints, expected in [({"window": 0}, "plots.window"), ({"window": "wide"}, "plots.window"),
+                            ({"colour": "red"}, "plots.colour: unknown key"),
+                            ({"learning_curves": {"rows": ["a"]}}, "plots.learning_curves.rows")]:
+        try:
+            validate({**base, "plots": hints})
+        except UserError as exc:
+            assert str(exc).startswith(expected), str(exc)
+        else:
+            raise AssertionError(f"{hints} was accepted")
+    binned = {"name": "b", "env": {"id": "CartPole-v1"}, "episodes": 1,
+              "features": {"kind": "bins", "bins": [2, 2, 2, 2], "low": [-1] * 4, "high": [1] * 4},
+              "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 0.9}}
+    for hints, expected in [({"x": 4}, "plots.value_heatmap.x: the observation has dimensions 0 … 3"),
+                            ({"x": 2}, "plots.value_heatmap: x and y must be two different dimensions")]:
+        try:
+            validate({**binned, "plots": {"value_heatmap": hints}})
+        except UserError as exc:
+            assert expected in str(exc), str(exc)
+        else:
+            raise AssertionError(f"{hints} was accepted")

@@ -76,7 +76,8 @@ PATHS = [
     "learner", "learner.kind", "learner.rule", "learner.alpha", "learner.gamma", "learner.q_init", "exploration",
     "exploration.epsilon", "exploration.epsilon.kind", "exploration.epsilon.init", "episodes", "seeds", "seed",
     "test_episodes", "grid", "grid.learner.alpha", "grid.episodes", "cases", "cases.0", "snapshots", "snapshots.0",
-    "plots", "plots.learning_curves", "unknown_key",
+    "plots", "plots.learning_curves", "plots.learning_curves.hue", "plots.window", "plots.value_heatmap.x",
+    "unknown_key",
 ]
 
 #: Sizes are tiny, or far past any machine (refused by the budget), never in between.
@@ -133,7 +134,7 @@ def studies(draw):
         path = draw(st.sampled_from(PATHS))
         set_path(study, path, draw(VALUES), delete=draw(st.booleans()) and draw(st.booleans()))
         edited.append(path)
-    return study, edited
+    return study, edited, draw(st.booleans())
 
 
 def user_keys(data, found: set | None = None) -> set:
@@ -182,8 +183,8 @@ def invoke_run(study: dict, args: list[str] = (), plots: bool = False):
 
 @given(studies())
 def test_a_generated_study_runs_or_is_refused_with_one_short_message(case):
-    study, _ = case
-    invoke_run(study)
+    study, _, plots = case
+    invoke_run(study, plots=plots)
 
 
 SET_KEYS = st.one_of(st.sampled_from(PATHS), st.text(min_size=1, max_size=15).filter(lambda k: "=" not in k))

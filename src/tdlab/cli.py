@@ -109,6 +109,7 @@ def run(
     from tdlab.api import execute, prepare
     from tdlab.experiment.study import parse_assignment
     from tdlab.results import rundir
+    from tdlab.results.target import check_writable, default_folder
 
     try:
         overrides = dict(parse_assignment(a) for a in assignments)
@@ -123,7 +124,8 @@ def run(
                 raise UserError(f"--threads: must be between 1 and {numba.config.NUMBA_NUM_THREADS} (got {threads})")
             numba.set_num_threads(threads)
         prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
-        target = out_dir if out_dir is not None else Path("runs") / prepared.study.name
+        target = out_dir if out_dir is not None else default_folder(prepared.study.name)
+        check_writable(target)
         rundir.check_target(target, force)
         if prepared.budget is not None:
             prepared.budget.check_disk(target)
@@ -156,6 +158,9 @@ def run(
         raise typer.Exit(130)
     except UserError as exc:
         _fail(str(exc))
+        return
+    except OSError as exc:  # the disk filled up, the folder vanished: the staging folder is already removed
+        _fail(f"--out {target}: cannot write the run folder ({exc.strerror or exc}); nothing was written")
         return
     print_summary(results.summary)
     diverged = int(results.agents["diverged_episode"].notna().sum())

@@ -17,7 +17,7 @@ A study has these top-level keys (they are the user interface; keep the names):
 | grid           | dotted key → list of values; the cross product are configurations |
 | cases          | a list of configurations (dotted key → value, optional ``label``), crossed with ``grid`` |
 | snapshots      | moments (episode indices, ``half``, ``end``) to store every agent's Q-table |
-| plots          | optional hints for the figures (which key to colour, facet, …)   |
+| plots          | optional hints for the figures (facets, heatmap axes, window)    |
 """
 
 from __future__ import annotations
@@ -185,6 +185,29 @@ class Learner(Strict):
     q_init: Union[Annotated[float, Field(allow_inf_nan=False)], UniformInit] = 0.0
 
 
+class LearningCurveHints(Strict):
+    """Which varied keys make the rows, columns and lines (hue) of the learning-curve figure."""
+
+    rows: str | None = None
+    cols: str | None = None
+    hue: str | None = None
+
+
+class HeatmapHints(Strict):
+    """The two observation dimensions of the value heatmaps (the others are averaged)."""
+
+    x: Annotated[int, Field(ge=0)] = 0
+    y: Annotated[int, Field(ge=0)] | None = None  # default: 1 for a 2-D observation, else 2
+
+
+class PlotHints(Strict):
+    """Optional hints for the figures; an unknown hint is refused like any unknown key."""
+
+    learning_curves: LearningCurveHints = LearningCurveHints()
+    value_heatmap: HeatmapHints = HeatmapHints()
+    window: Annotated[int, Field(ge=1)] = 100  # episodes per window of the windowed-returns figure
+
+
 class Study(Strict):
     """One configuration of a study after its grid and cases are expanded (or the study itself)."""
 
@@ -201,7 +224,7 @@ class Study(Strict):
     grid: dict[str, list[Any]] = {}
     cases: list[dict[str, Any]] = []
     snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
-    plots: dict[str, Any] = {}
+    plots: PlotHints = PlotHints()
 
     def snapshot_moments(self) -> list[tuple[str, int]]:
         """``(label, episode)`` of each snapshot: the learned state before that training episode.
@@ -254,6 +277,20 @@ class Study(Strict):
             raise ValueError(
                 f"learner.q_init: the linear learner starts from w = 0, so q_init must be 0 (got {self.learner.q_init})"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _heatmap_dimensions_exist(self):
+        hints = self.plots.value_heatmap
+        if isinstance(self.features, BinsFeatures) and "value_heatmap" in self.plots.model_fields_set:
+            n = len(self.features.bins)
+            y = hints.y if hints.y is not None else (1 if n == 2 else 2)
+            for name, value in (("x", hints.x), ("y", y)):
+                if value >= n:
+                    raise ValueError(f"plots.value_heatmap.{name}: the observation has dimensions 0 … {n - 1} "
+                                     f"(got {value})")
+            if hints.x == y:
+                raise ValueError(f"plots.value_heatmap: x and y must be two different dimensions (both {y})")
         return self
 
     @field_validator("grid", mode="after")
