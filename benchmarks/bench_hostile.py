@@ -82,6 +82,19 @@ def refusal_times() -> None:
     print(f"alias bomb ({len(bomb)} bytes, 9^{ALIAS_LEVELS} values): tdlab refuses in {ours * 1e3:.2f} ms; "
           f"plain safe_load + repr of the 9^{ALIAS_LEVELS - 1} bomb takes {plain:.2f} s; ratio {plain / ours:,.0f}×")
 
+    import re
+
+    from tdlab.reading import json_depth_exceeds
+
+    hostile = '"\\' * 20_000  # 40,000 characters built to make a string pattern backtrack
+    backtracking = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+    ours = best_of(lambda: json_depth_exceeds(hostile, 8))
+    plain = best_of(lambda: backtracking.sub("0", hostile), repeat=1)
+    print(f"JSON depth check on {len(hostile):,} characters of '\"\\' (policy and map files): {ours * 1e3:.2f} ms; "
+          f"the usual string pattern takes {plain:.2f} s on them (quadratic); ratio {plain / ours:,.0f}×")
+    big = '"\\' * 4_000_000
+    print(f"  the same check on {len(big) / 2**20:.0f} MiB of them: {best_of(lambda: json_depth_exceeds(big, 8)):.2f} s")
+
     from tdlab.api import prepare
     from tdlab.engine import build_agents
     from tdlab.experiment.study import apply_overrides, expand, read_study

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import yaml
@@ -23,15 +21,23 @@ from conftest import tiny_linear_study
 runner = CliRunner()
 
 
-def refused(args: list[str], env: dict | None = None) -> tuple[str, float]:
-    started = time.perf_counter()
+def refused(args: list[str], env: dict | None = None) -> str:
     result = runner.invoke(app, args, env=env)
-    elapsed = time.perf_counter() - started
     assert result.exit_code == 2, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
     message = result.output.strip()
     assert message.startswith("error:") and len(message) < 320, message
-    return message, elapsed
+    return message
+
+
+def no_agent_is_built(monkeypatch):
+    """Make building agents fail: a refusal before allocating must come before it."""
+    import tdlab.api
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("agents were built before the budget refused the run")
+
+    monkeypatch.setattr(tdlab.api, "build_agents", refuse)
 
 
 def tiny_file(tmp_path, **changes):
@@ -40,31 +46,36 @@ def tiny_file(tmp_path, **changes):
     return str(path)
 
 
-def test_a_hundred_million_seeds_are_refused_at_once_naming_seeds_and_the_estimate(tmp_path):
-    message, elapsed = refused(["run", "cartpole-exploration", "--seeds", "100000000", "--out", str(tmp_path / "r")])
+def test_a_hundred_million_seeds_are_refused_before_any_agent_is_built(tmp_path, monkeypatch):
+    no_agent_is_built(monkeypatch)
+    message = refused(["run", "cartpole-exploration", "--seeds", "100000000", "--out", str(tmp_path / "r")])
     assert "seeds=100000000" in message and "episodes=20000" in message
     assert "PiB of memory" in message and "TDLAB_MEMORY_LIMIT" in message
-    assert elapsed < 5.0  # nothing was built: the refusal is arithmetic
     assert not (tmp_path / "r").exists()
 
 
-def test_a_table_of_a_trillion_states_is_refused_naming_features_bins():
-    message, _ = refused(["run", "cartpole-exploration", "--seeds", "1", "--set", "features.bins=[1000, 1000, 1000, 1000]"])
+def test_a_table_of_a_trillion_states_is_refused_naming_features_bins(monkeypatch):
+    no_agent_is_built(monkeypatch)
+    message = refused(["run", "cartpole-exploration", "--seeds", "1", "--set", "features.bins=[1000, 1000, 1000, 1000]"])
     assert "features.bins=[1000, 1000, 1000, 1000]" in message and "TiB of memory" in message
 
 
 def test_a_step_cap_that_cannot_be_reached_in_months_is_refused(tmp_path):
-    message, _ = refused(["run", tiny_file(tmp_path), "--set", "env.max_episode_steps=1000000000000000"])
+    message = refused(["run", tiny_file(tmp_path), "--set", "env.max_episode_steps=1000000000000000"])
     assert "env.max_episode_steps=1000000000000000" in message and "agent-steps" in message
 
 
-def test_a_grid_of_ten_billion_configurations_is_refused_before_expanding(tmp_path):
+def test_a_grid_of_ten_billion_configurations_is_refused_before_expanding(monkeypatch):
+    import tdlab.api
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the grid was expanded")
+
+    monkeypatch.setattr(tdlab.api, "expand", refuse)
     grid = {f"learner.{k}": [0.1] * 10 for k in ("alpha", "gamma")}
     grid.update({f"env.k{i}": list(range(10)) for i in range(8)})
-    started = time.perf_counter()
     with pytest.raises(UserError, match=f"grid: expands to 10,000,000,000 configurations .* limit of {MAX_CONFIGURATIONS:,}"):
         prepare(tiny_linear_study(grid=grid))
-    assert time.perf_counter() - started < 1.0
 
 
 def test_the_estimate_is_printed_at_the_start_of_every_run(tmp_path):
@@ -107,18 +118,18 @@ def test_a_tabular_estimate_counts_every_state_and_action():
 
 def test_memory_is_checked_against_this_machine_and_the_override_replaces_it(tmp_path, monkeypatch):
     monkeypatch.setattr(budget, "available_memory", lambda: 1000)
-    message, _ = refused(["run", tiny_file(tmp_path), "--out", str(tmp_path / "r")])
+    message = refused(["run", tiny_file(tmp_path), "--out", str(tmp_path / "r")])
     assert "of this machine's available memory" in message
     result = runner.invoke(app, ["run", tiny_file(tmp_path), "--out", str(tmp_path / "r"), "--no-plots"],
                            env={"TDLAB_MEMORY_LIMIT": "1GiB"})
     assert result.exit_code == 0, result.output
-    message, _ = refused(["run", tiny_file(tmp_path)], env={"TDLAB_MEMORY_LIMIT": "lots"})
+    message = refused(["run", tiny_file(tmp_path)], env={"TDLAB_MEMORY_LIMIT": "lots"})
     assert "TDLAB_MEMORY_LIMIT: expected a size" in message
 
 
 def test_records_are_checked_against_the_free_disk_of_the_output_folder(tmp_path, monkeypatch):
     monkeypatch.setattr(budget, "free_disk", lambda target: 10_000)
-    message, _ = refused(["run", tiny_file(tmp_path), "--out", str(tmp_path / "r")])
+    message = refused(["run", tiny_file(tmp_path), "--out", str(tmp_path / "r")])
     assert "free on the disk of" in message and "choose another --out" in message
     assert not (tmp_path / "r").exists()
     monkeypatch.setenv("TDLAB_DISK_LIMIT", "none")

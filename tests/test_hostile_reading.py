@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
-import time
+import tracemalloc
 
 import pytest
 import yaml
@@ -29,31 +30,57 @@ ALIAS_BOMB = "".join(
 
 def refusal(args: list[str]) -> str:
     """Run the CLI; assert it refused (exit 2, no traceback, one short message) and return the message."""
-    started = time.perf_counter()
     result = runner.invoke(app, args)
-    elapsed = time.perf_counter() - started
     assert result.exit_code == 2, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
     message = result.output.strip()
     assert message.startswith("error:") and "Traceback" not in message, message
     assert len(message) <= MAX_MESSAGE + len("error: "), message
-    return message, elapsed
+    return message
 
 
-def test_an_alias_bomb_is_refused_in_milliseconds_with_a_short_message(tmp_path):
+@contextlib.contextmanager
+def nothing_constructed():
+    """Fail if YAML is constructed into objects (a refusal must come from the event pass alone)."""
+    import tdlab.reading
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the document was constructed: the limits were not checked first")
+
+    original = tdlab.reading.yaml.load
+    tdlab.reading.yaml.load = refuse
+    try:
+        yield
+    finally:
+        tdlab.reading.yaml.load = original
+
+
+@contextlib.contextmanager
+def allocates_at_most(n_bytes: int):
+    """Fail if the block allocates more than ``n_bytes`` at its peak (Python allocations, tracemalloc)."""
+    tracemalloc.start()
+    try:
+        yield
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak <= n_bytes, f"peak allocation {peak:,} bytes > {n_bytes:,}"
+
+
+def test_an_alias_bomb_is_refused_before_anything_is_built_with_a_short_message(tmp_path):
     assert len(ALIAS_BOMB) < 400
     path = tmp_path / "bomb.yaml"
     path.write_text(ALIAS_BOMB)
-    message, elapsed = refusal(["run", str(path), "--out", str(tmp_path / "run")])
+    with nothing_constructed(), allocates_at_most(4 << 20):
+        message = refusal(["run", str(path), "--out", str(tmp_path / "run")])
     assert "bomb.yaml" in message and "expands to more than 100,000 values" in message and "line" in message
-    assert elapsed < 1.0
     assert not (tmp_path / "run").exists()
 
 
 def test_a_study_that_is_not_utf8_names_the_file_and_the_byte_offset(tmp_path):
     path = tmp_path / "latin1.yaml"
     path.write_bytes("name: café\n".encode("latin-1"))
-    message, _ = refusal(["run", str(path)])
+    message = refusal(["run", str(path)])
     assert "latin1.yaml" in message and "not valid UTF-8 at byte 9" in message
 
 
@@ -65,13 +92,12 @@ def test_a_byte_order_mark_is_fine(tmp_path):
 
 def test_a_study_file_over_the_size_limit_is_refused_before_it_is_read_whole(tmp_path):
     path = tmp_path / "huge.yaml"
-    with open(path, "w") as handle:
-        handle.write("name: x\ndescription: '")
-        handle.write("y" * (STUDY_LIMITS.max_bytes + 10))
-        handle.write("'\n")
-    message, elapsed = refusal(["run", str(path)])
+    with open(path, "wb") as handle:
+        handle.write(b"name: x\n")
+        handle.truncate(8 << 30)  # a sparse 8 GiB file: reading it whole would allocate 8 GiB
+    with allocates_at_most(STUDY_LIMITS.max_bytes + (1 << 20)):
+        message = refusal(["run", str(path)])
     assert "larger than 1.0 MiB" in message and "huge.yaml" in message
-    assert elapsed < 1.0
 
 
 @pytest.mark.parametrize("text, expected", [
@@ -100,9 +126,9 @@ def test_an_alias_bomb_in_a_set_value_is_refused(tmp_path):
     study.write_text(yaml.safe_dump(tiny_linear_study()))
     assert load_yaml("[&a [x, x], *a, *a]", "--set description") == [["x", "x"]] * 3  # a few aliases are fine
     flow = "{" + ", ".join(line.replace(": ", ": ", 1) for line in ALIAS_BOMB.strip().splitlines()) + "}"
-    message, elapsed = refusal(["run", str(study), "--set", f"description={flow}"])
+    with nothing_constructed():
+        message = refusal(["run", str(study), "--set", f"description={flow}"])
     assert "--set description" in message and "expands to more than" in message
-    assert elapsed < 1.0
 
 
 def test_a_validation_error_quotes_only_an_excerpt_of_a_huge_value(tmp_path):
@@ -110,9 +136,8 @@ def test_a_validation_error_quotes_only_an_excerpt_of_a_huge_value(tmp_path):
     study["name"] = list(range(50_000))
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(study))
-    message, elapsed = refusal(["run", str(path)])
+    message = refusal(["run", str(path)])
     assert message.startswith("error: name:") and "[0, 1, 2, 3, ...]" in message
-    assert elapsed < 3.0
 
 
 def test_an_unknown_key_of_megabyte_length_is_named_by_its_beginning(tmp_path):
@@ -120,18 +145,17 @@ def test_an_unknown_key_of_megabyte_length_is_named_by_its_beginning(tmp_path):
     study["k" * 500_000] = 1
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(study))
-    message, _ = refusal(["run", str(path)])
+    message = refusal(["run", str(path)])
     assert "kkkk" in message and "unknown key" in message
 
 
-def test_excerpts_are_short_and_fast_whatever_the_value():
+def test_excerpts_are_short_whatever_the_value_and_never_walk_all_of_it():
     shared = ["x"] * 10
     for _ in range(7):
-        shared = [shared] * 10  # 10⁸ strings behind a few hundred list objects
-    started = time.perf_counter()
-    assert len(excerpt(shared)) <= 60
-    assert len(excerpt("y" * 10**7)) <= 60
-    assert time.perf_counter() - started < 0.5
+        shared = [shared] * 10  # 10⁸ strings behind a few hundred list objects: a full repr is 600 MB
+    with allocates_at_most(1 << 20):
+        assert len(excerpt(shared)) <= 60
+        assert len(excerpt("y" * 10**6)) <= 60
     long = "a" * 1000 + " middle " + "z" * 1000
     cut = shorten_message(long)
     assert len(cut) <= MAX_MESSAGE and cut.startswith("aaa") and cut.endswith("zzz")
@@ -152,10 +176,8 @@ def test_hostile_map_files_are_refused_with_the_file_named(tmp_path):
     cases = [(bomb, "expands to more than"), (latin, "not valid UTF-8 at byte 32"), (deep, "nested deeper than 16"),
              (big, "larger than 4.0 MiB")]
     for path, expected in cases:
-        started = time.perf_counter()
         with pytest.raises(UserError, match=expected) as caught:
             load_arena(path)
-        assert time.perf_counter() - started < 1.0
         assert str(caught.value).startswith(f"env.map: {path}") and len(str(caught.value)) < MAX_MESSAGE
 
 
@@ -177,7 +199,7 @@ def test_a_map_given_in_a_study_is_read_with_the_same_limits(tmp_path):
              "episodes": 2, "seeds": 1}
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(study))
-    message, _ = refusal(["run", str(path), "--out", str(tmp_path / "run")])
+    message = refusal(["run", str(path), "--out", str(tmp_path / "run")])
     assert "env.map" in message and "expands to more than" in message
 
 
@@ -187,7 +209,7 @@ def test_a_run_folders_config_is_read_with_the_study_limits(tmp_path):
     for name in ("episodes.parquet", "agents.csv", "run.json"):
         (folder / name).write_text("")
     (folder / "config.yaml").write_text(ALIAS_BOMB)
-    message, _ = refusal(["plot", str(folder)])
+    message = refusal(["plot", str(folder)])
     assert "config.yaml" in message and "expands to more than" in message
 
 
@@ -214,17 +236,21 @@ def test_hostile_policy_files_are_refused_with_the_file_named(tmp_path):
         Policy.load(latin)
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 100_000 + "]" * 100_000)
-    started = time.perf_counter()
     with pytest.raises(PolicyError, match=f"nested deeper than {MAX_POLICY_DEPTH} levels"):
         Policy.load(deep)
-    assert time.perf_counter() - started < 1.0
+    sparse = tmp_path / "sparse.json"
+    with open(sparse, "wb") as handle:
+        handle.truncate(8 << 30)
+    with allocates_at_most(1 << 20), pytest.raises(PolicyError, match="larger than 1000 bytes"):
+        Policy.load(sparse, max_bytes=1000)
 
 
-def test_the_depth_check_is_linear_on_inputs_built_to_make_a_regex_backtrack():
-    for text in ['"\\' * 300_000, '"' * 300_001, "[" * 300_000, '{"a": "' + "[" * 300_000 + '"}']:
-        started = time.perf_counter()
-        json_depth_exceeds(text, 8)
-        assert time.perf_counter() - started < 0.5
+def test_the_depth_check_answers_on_inputs_built_to_make_a_regex_backtrack():
+    # Linear by construction (escapes removed first, then strings are "[^"]*"); benchmarks/bench_hostile.py
+    # times these inputs against a backtracking pattern.
+    assert not json_depth_exceeds('"\\' * 300_000, 8) and not json_depth_exceeds('"' * 300_001, 8)
+    assert json_depth_exceeds("[" * 300_000 + "]" * 300_000, 8)
+    assert not json_depth_exceeds('{"a": "' + "[" * 300_000 + '"}', 8)
     assert json_depth_exceeds("[" * 9 + "]" * 9, 8) and not json_depth_exceeds("[" * 8 + "]" * 8, 8)
     assert not json_depth_exceeds('{"a": "[[[[[[[[[[[[", "b": "\\"]]]"}', 2)
 
@@ -255,8 +281,8 @@ def test_a_damaged_run_folder_is_refused_naming_the_damaged_file(tmp_path):
         folder = tmp_path / f"damaged-{name}"
         shutil.copytree(good, folder)
         (folder / name).write_bytes(content)
-        message, _ = refusal(["plot", str(folder)])
+        message = refusal(["plot", str(folder)])
         assert f"{name}:" in message, message
-    message, _ = refusal(["export", str(tmp_path / "damaged-learned.npz"), "--agent", "0",
+    message = refusal(["export", str(tmp_path / "damaged-learned.npz"), "--agent", "0",
                           "--out", str(tmp_path / "p.json")])
     assert "learned.npz" in message and not (tmp_path / "p.json").exists()
