@@ -187,12 +187,14 @@ def test_a_generated_study_runs_or_is_refused_with_one_short_message(case):
     invoke_run(study, plots=plots)
 
 
-SET_KEYS = st.one_of(st.sampled_from(PATHS), st.text(min_size=1, max_size=15).filter(lambda k: "=" not in k))
+SET_KEYS = st.one_of(st.sampled_from(PATHS + ["na\udcffme", "learner.\udce9"]),
+                     st.text(min_size=1, max_size=15).filter(lambda k: "=" not in k))
 SET_TEXT = st.one_of(
     VALUES.map(lambda v: yaml.safe_dump(v, default_flow_style=True, width=10**6).strip().removesuffix("...").strip()),
     st.text(max_size=25),
     st.sampled_from(["&a [*a]", "[&a [1, 2], *a, *a]", "{", "!!python/name:os.system", "1e999", "9" * 5000,
-                     "[1000, 1000, 1000, 1000]", "1e300", "-1", ".nan", "~", "{kind: glie, b: -1}"]),
+                     "[1000, 1000, 1000, 1000]", "1e300", "-1", ".nan", "~", "{kind: glie, b: -1}",
+                     "caf\udce9", "\udcff"]),  # bytes of a shell argument that are not UTF-8
 )
 
 

@@ -26,7 +26,6 @@ nesting depth before parsing (a fast bracket scan), and a UTF-8 check.
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ import yaml
 
 from tdlab.errors import UserError
 from tdlab.excerpt import excerpt, shorten
+from tdlab.runtime import json_depth_exceeds  # the policy reader's check: one implementation
 
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: ~10× faster, same results
 
@@ -189,7 +189,11 @@ def check_structure(text: str, origin: str, limits: Limits) -> None:
 
 def load_yaml(text: str, origin: str, limits: Limits = STUDY_LIMITS) -> Any:
     """Plain data of YAML ``text`` (one document), after :func:`check_structure`; never Python objects."""
-    if len(text.encode("utf-8", "surrogatepass")) > limits.max_bytes:
+    try:
+        n_bytes = len(text.encode("utf-8"))
+    except UnicodeEncodeError as exc:  # a command-line argument with bytes that are not UTF-8 (surrogate escapes)
+        raise UserError(f"{origin}: not valid UTF-8 at character {exc.start} (a byte that is not UTF-8 text)") from None
+    if n_bytes > limits.max_bytes:
         raise UserError(f"{origin}: longer than {size_text(limits.max_bytes)}, the limit")
     check_structure(text, origin, limits)
     try:
@@ -207,25 +211,6 @@ def read_yaml(path: str | Path, limits: Limits, what: str) -> Any:
 
 
 # ------------------------------------------------------------------ JSON
-_JSON_ESCAPE = re.compile(r"\\.", re.DOTALL)  # removed first, so a string is then just "[^"]*"
-_JSON_STRING = re.compile(r'"[^"]*"')
-_JSON_INNERMOST = re.compile(r"\[[^\[\]{}]*\]|\{[^\[\]{}]*\}")
-
-
-def json_depth_exceeds(text: str, max_depth: int) -> bool:
-    """Whether JSON ``text`` nests brackets deeper than ``max_depth`` (strings ignored).
-
-    Each pass replaces the innermost brackets by a placeholder (in C, through
-    ``re``), so it takes ``max_depth`` linear passes at most, whatever the input.
-    """
-    flat = _JSON_STRING.sub("0", _JSON_ESCAPE.sub("", text))  # linear: no backtracking on any input
-    for _ in range(max_depth + 1):
-        flat, replaced = _JSON_INNERMOST.subn("0", flat)
-        if not replaced:
-            return False  # nothing left to unwrap (unmatched brackets are the JSON parser's to report)
-    return True
-
-
 def load_json(text: str, origin: str, limits: Limits) -> Any:
     """Plain data of JSON ``text``, refusing nesting past ``limits.max_depth`` before parsing."""
     if json_depth_exceeds(text, limits.max_depth):

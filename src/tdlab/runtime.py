@@ -136,7 +136,7 @@ _JSON_STRING = re.compile(r'"[^"]*"')
 _JSON_INNERMOST = re.compile(r"\[[^\[\]{}]*\]|\{[^\[\]{}]*\}")
 
 
-def _nests_deeper(text: str, max_depth: int) -> bool:
+def json_depth_exceeds(text: str, max_depth: int) -> bool:
     """Whether JSON ``text`` nests brackets deeper than ``max_depth`` (strings ignored), without parsing it.
 
     Each pass replaces the innermost brackets (in C, through ``re``), so the check
@@ -364,7 +364,7 @@ class Policy:
         except UnicodeDecodeError as exc:
             raise PolicyError("{}: not valid UTF-8 at byte {} ({}); a policy file is JSON text".format(
                 source, exc.start, exc.reason)) from None
-        if _nests_deeper(text, MAX_POLICY_DEPTH):
+        if json_depth_exceeds(text, MAX_POLICY_DEPTH):
             raise PolicyError("{}: not a policy file: JSON nested deeper than {} levels".format(source, MAX_POLICY_DEPTH))
         try:
             data = json.loads(text)

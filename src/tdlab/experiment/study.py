@@ -80,6 +80,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not key:
         raise UserError(f"--set {excerpt(text)}: the key before '=' is empty")
+    try:
+        key.encode("utf-8")
+    except UnicodeEncodeError:  # a shell argument whose bytes are not UTF-8 (surrogate escapes)
+        raise UserError(f"--set {excerpt(key)}: the key is not valid UTF-8 text") from None
     return key, load_yaml(value, f"--set {excerpt(key)[1:-1]}", STUDY_LIMITS)
 
 
