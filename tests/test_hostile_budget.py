@@ -164,3 +164,8 @@ def test_an_environment_without_a_step_cap_must_be_given_one(tmp_path):
     train = results.episodes[results.episodes["phase"] == "train"]
     assert len(train) == 6 and (train["length"] == 15).all()
     assert np.isfinite(results.summary["final_return_mean"]).all()
+
+
+def test_more_snapshot_moments_than_the_limit_are_refused_by_the_schema():
+    with pytest.raises(UserError, match="snapshots: List should have at most 10000 items"):
+        prepare(tiny_linear_study(snapshots=[0] * 10_001))

@@ -183,3 +183,15 @@ def test_plot_hints_are_validated_like_every_other_key(tmp_path):
             assert expected in str(exc), str(exc)
         else:
             raise AssertionError(f"{hints} was accepted")
+
+
+def test_names_and_labels_are_shown_as_text_never_as_markup_or_mathtext(tmp_path):
+    # Rich markup in the terminal and matplotlib's mathtext in figures would both fail on these.
+    study = tiny_linear_study(name="m[/]x $\\frac{$", episodes=3, seeds=1, grid={},
+                              cases=[{"label": "a[/]b", "learner.alpha": 0.01}, {"label": "$x^$", "learner.alpha": 0.02}])
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(study))
+    out = tmp_path / "run"
+    result = run_cli(["run", str(path), "--out", str(out)])
+    assert "a[/]b" in result.output and "$x^$" in result.output
+    assert complete(out) == {} and (out / "plots" / "learning_curves.png").is_file()

@@ -85,7 +85,8 @@ HUGE = st.sampled_from([10**16, 10**18, 2**63, 2**64 + 1, 10**30, -(10**30)])
 WORDS = st.sampled_from(["CartPole-v1", "MountainCar-v0", "tdlab/Chain-v0", "NoSuch-v9", "FrozenLake-v1", "bins",
                          "random_units", "discrete", "tabular", "linear", "sarsa", "half", "end", "thesis", "cos",
                          "glie", "exponential", "decreasing", "uniform", "constant", "learner.alpha", "grid", "",
-                         "../../etc/passwd", "a" * 300, "\u00e9\u4e2d\U0001f600", "[1, 2", "&a *a"])
+                         "../../etc/passwd", "a" * 300, "\u00e9\u4e2d\U0001f600", "[1, 2", "&a *a",
+                         "a[/]b", "[bold red]x", "$\\frac{$", "cost $5 $"])  # terminal markup, mathtext
 SCALARS = st.one_of(
     st.none(), st.booleans(), st.integers(-3, 5), HUGE,
     st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e300, -1e300, 5e-324, 0.5, 1.0, 0.0]),

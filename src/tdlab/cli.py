@@ -20,6 +20,7 @@ from typing import List, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -34,8 +35,6 @@ EXIT_BAD_INPUT = 2
 
 
 def _fail(message: str) -> None:
-    from rich.markup import escape
-
     from tdlab.excerpt import shorten_message
 
     console.print(f"[bold red]error:[/] {escape(shorten_message(message))}", highlight=False, markup=True)
@@ -78,7 +77,7 @@ def print_summary(summary) -> None:
         table.add_column("success train / test", justify="right")
     table.add_column("diverged", justify="right")
     for _, row in summary.iterrows():
-        cells = [str(row["label"]), str(row["seeds"]),
+        cells = [escape(str(row["label"])), str(row["seeds"]),  # labels are user text, never markup
                  _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
                  _format(row["final_return_iqm"])]
         if has_test:
@@ -134,7 +133,7 @@ def run(
         return
 
     n_agents = len(prepared.agents)
-    console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
+    console.print(f"[bold]{escape(prepared.study.name)}[/]: {len(prepared.configurations)} configurations × "
                   f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine)"
                   + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
     started = time.perf_counter()
@@ -258,7 +257,7 @@ def render(
         _fail(str(exc))
         return
 
-    table = Table(title=f"agent {agent} ({trained.label}), greedy", header_style="bold")
+    table = Table(title=f"agent {agent} ({escape(str(trained.label))}), greedy", header_style="bold")
     for column in ("episode", "seed", "return", "steps"):
         table.add_column(column, justify="right")
     for i, episode in enumerate(recorded):

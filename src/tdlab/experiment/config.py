@@ -223,7 +223,8 @@ class Study(Strict):
     test_episodes: Annotated[int, Field(ge=0)] = 0
     grid: dict[str, list[Any]] = {}
     cases: list[dict[str, Any]] = []
-    snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
+    snapshots: Annotated[list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]],
+                         Field(max_length=10_000)] = []  # each moment stores every agent's table
     plots: PlotHints = PlotHints()
 
     def snapshot_moments(self) -> list[tuple[str, int]]:

@@ -9,6 +9,10 @@ import matplotlib
 matplotlib.use("Agg")  # figures are files; never open a window from a run
 import matplotlib.pyplot as plt  # noqa: E402
 
+# Titles and legends show user text (study names, case labels, values): a "$" there is a dollar,
+# never the start of mathtext, whose parse errors would otherwise stop a figure.
+matplotlib.rcParams["text.parse_math"] = False
+
 DPI = 120
 
 
