@@ -69,3 +69,14 @@ def test_a_failure_to_write_the_run_folder_is_one_message_and_leaves_nothing(tmp
     output = refused(["run", str(study), "--out", str(tmp_path / "run"), "--no-plots"])
     assert "cannot write the run folder (No space left on device)" in output
     assert not (tmp_path / "run").exists() and not list(tmp_path.glob(".*partial*"))
+
+
+def test_an_output_folder_whose_name_looks_like_markup_is_printed_as_it_is(tmp_path):
+    study = tmp_path / "s.yaml"
+    study.write_text(yaml.safe_dump(tiny_linear_study(episodes=2, seeds=1, grid={})))
+    out = tmp_path / "a[/]b [bold]"
+    result = runner.invoke(app, ["run", str(study), "--out", str(out)], env={"COLUMNS": "300"})
+    assert result.exit_code == 0, result.output
+    assert f"run folder: {out}" in result.output and (out / "summary.csv").is_file()
+    redraw = runner.invoke(app, ["plot", str(out)], env={"COLUMNS": "300"})
+    assert redraw.exit_code == 0 and str(out / "plots" / "learning_curves.png") in redraw.output

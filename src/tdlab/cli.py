@@ -168,9 +168,9 @@ def run(
                   f"agents.csv has the episode where each did)", highlight=False)
     rate = results.run.get("agent_steps_per_second") or 0
     out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['seconds']:.1f} s ({rate:,.0f} per second)")
-    out.print(f"run folder: {target}")
+    out.print(f"run folder: {target}", markup=False, highlight=False)  # paths are user text
     if plots:
-        out.print(f"figures:    {target / rundir.PLOTS_DIR}")
+        out.print(f"figures:    {target / rundir.PLOTS_DIR}", markup=False, highlight=False)
         _print_skipped(target / rundir.PLOTS_DIR)
 
 
@@ -195,7 +195,7 @@ def plot(directory: Path = typer.Argument(..., help="A run folder written by `td
         _fail(str(exc))
         return
     for path in files:
-        out.print(str(path))
+        out.print(str(path), markup=False, highlight=False)
     _print_skipped(Path(directory) / "plots")
 
 
@@ -310,7 +310,7 @@ def main() -> None:
     try:
         app()
     except UserError as exc:  # pragma: no cover - commands catch their own
-        console.print(f"[bold red]error:[/] {exc}")
+        console.print(f"[bold red]error:[/] {escape(str(exc))}")
         sys.exit(EXIT_BAD_INPUT)
 
 
