@@ -55,4 +55,4 @@ class Coin(gym.Env):
 
 
 if "tdlabtest/Coin-v0" not in gym.envs.registry:
-    gym.register("tdlabtest/Coin-v0", entry_point=Coin)
+    gym.register("tdlabtest/Coin-v0", entry_point=Coin, max_episode_steps=10)

@@ -50,7 +50,7 @@ def test_a_users_environment_from_env_import_with_multidiscrete_observations_lea
 
 
 def test_blackjacks_tuple_observation_is_one_table_index():
-    results = tdlab.run({"name": "blackjack", "env": {"id": "Blackjack-v1"},
+    results = tdlab.run({"name": "blackjack", "env": {"id": "Blackjack-v1", "max_episode_steps": 20},
                          "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 1.0},
                          "episodes": 50, "seeds": 1, "test_episodes": 5})
     assert results.learned["0/w"].shape == (2, 32 * 11 * 2)

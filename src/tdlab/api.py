@@ -20,9 +20,10 @@ from typing import Any, Callable
 import numba
 import numpy as np
 
-from tdlab.engine import Engine, build_agents
+from tdlab.engine import Engine, build_agents, configuration_spaces
 from tdlab.engine.agents import Agent
 from tdlab.executors import CHECKPOINT_EVERY, MAX_RETRIES, ExecutorOptions, Status, run_population
+from tdlab.experiment.budget import Budget, check_design, estimate
 from tdlab.experiment.config import Study
 from tdlab.experiment.study import Configuration, apply_overrides, expand, read_study
 from tdlab.results.results import Results
@@ -39,6 +40,7 @@ class Prepared:
     agents: list[Agent]
     compiled: list[bool]
     notices: list[str]  # what the overrides changed that the study file does not show (relabelled, merged)
+    budget: Budget | None = None  # what the run needs, estimated before the agents were built
 
     @property
     def total_episodes(self) -> int:
@@ -49,14 +51,23 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
             **overrides: Any) -> Prepared:
     """Read, override, validate and expand a study, and build its agents (nothing runs yet).
 
+    Before any agent is built, the run's memory and agent-steps are estimated
+    from the configurations (:mod:`tdlab.experiment.budget`); a run that cannot
+    fit in this machine's memory is refused with a :class:`UserError`.
+
     ``overrides`` replace top-level keys (``seeds=3``, ``episodes=100``, ``grid={...}``);
     ``set`` takes dotted keys (``{"learner.alpha": 0.01}``) like the CLI's ``--set``.
     """
     notices: list[str] = []
     raw = apply_overrides(read_study(study), {**overrides, **(set or {})}, notices)
+    check_design(raw)
     validated, configurations = expand(raw, notices)
-    agents, compiled = build_agents(configurations, engine)
-    return Prepared(raw, validated, configurations, agents, compiled, notices)
+    spaces = [configuration_spaces(c.study, engine) for c in configurations]
+    budget = estimate(configurations, spaces)
+    budget.check_memory()
+    budget.check_steps()
+    agents, compiled = build_agents(configurations, engine, spaces)
+    return Prepared(raw, validated, configurations, agents, compiled, notices, budget)
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
@@ -106,6 +117,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "notices": list(prepared.notices),
         "learner_truncation": sorted({c.study.learner.truncation for c in prepared.configurations}),
         "executor": outcome.provenance,
+        "budget": prepared.budget.as_dict() if prepared.budget else None,
         "snapshots": [{"label": label, "episode": episode} for label, episode in prepared.study.snapshot_moments()],
     }
     return Results(config=prepared.raw, episodes=episodes, agents=agents, summary=summary, learned=learned,

@@ -38,7 +38,9 @@ EXIT_RUN_FAILED = 1
 
 
 def _fail(message: str) -> None:
-    console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, markup=True)
+    from tdlab.excerpt import shorten_message
+
+    console.print(f"[bold red]error:[/] {escape(shorten_message(message))}", highlight=False, markup=True)
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
@@ -78,14 +80,16 @@ def print_summary(summary) -> None:
         table.add_column("success train / test", justify="right")
     table.add_column("diverged", justify="right")
     for _, row in summary.iterrows():
-        cells = [str(row["label"]), str(row["seeds"]),
+        cells = [escape(str(row["label"])), str(row["seeds"]),  # labels are user text, never markup
                  _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
                  _format(row["final_return_iqm"])]
         if has_test:
             cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
         if has_success:
             test_rate = row.get("test_success_rate_mean", float("nan"))
-            cells.append(f"{row['train_success_rate']:.1%} / " + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
+            train_rate = row["train_success_rate"]
+            cells.append(("—" if math.isnan(train_rate) else f"{train_rate:.1%}") + " / "
+                         + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
         cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
         table.add_row(*cells)
     # Piped (CI logs, `| tee`): no terminal width to fit, so keep every column whole.
@@ -120,6 +124,7 @@ def run(
     from tdlab.executors import ExecutorOptions
     from tdlab.experiment.study import parse_assignment
     from tdlab.results import rundir
+    from tdlab.results.target import check_writable, default_folder
 
     try:
         options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
@@ -135,18 +140,22 @@ def run(
                 raise UserError(f"--threads: must be between 1 and {numba.config.NUMBA_NUM_THREADS} (got {threads})")
             numba.set_num_threads(threads)
         prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
-        target = out_dir if out_dir is not None else Path("runs") / prepared.study.name
+        target = out_dir if out_dir is not None else default_folder(prepared.study.name)
+        check_writable(target)
         rundir.check_target(target, force, resume)
+        if prepared.budget is not None:
+            prepared.budget.check_disk(target)
     except UserError as exc:
         _fail(str(exc))
         return
 
     n_agents = len(prepared.agents)
     for notice in prepared.notices:
-        console.print(f"[yellow]note:[/] {notice}", highlight=False)
-    console.print(f"[bold]{prepared.study.name}[/]: {len(prepared.configurations)} configurations × "
+        console.print(f"[yellow]note:[/] {escape(notice)}", highlight=False)
+    console.print(f"[bold]{escape(prepared.study.name)}[/]: {len(prepared.configurations)} configurations × "
                   f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine"
-                  f"{', on Ray' if options.kind == 'ray' else ''})")
+                  f"{', on Ray' if options.kind == 'ray' else ''})"
+                  + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
     started_simulation = [time.perf_counter()]
     steps = [0]
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -181,7 +190,14 @@ def run(
     except UserError as exc:
         _fail(str(exc))
         return
+    except OSError as exc:  # the disk filled up, the folder vanished: the staging folder is already removed
+        _fail(f"--out {target}: cannot write the run folder ({exc.strerror or exc}); nothing was written")
+        return
     print_summary(results.summary)
+    diverged = int(results.agents["diverged_episode"].notna().sum())
+    if diverged:
+        out.print(f"[red]{diverged} of {n_agents} agents diverged[/] (their TD error stopped being finite; "
+                  f"agents.csv has the episode where each did)", highlight=False)
     rate = results.run.get("agent_steps_per_second") or 0
     compile_seconds = results.run.get("compile_seconds", 0.0)
     out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['simulation_seconds']:.1f} s of simulation "
@@ -189,9 +205,20 @@ def run(
     if compile_seconds >= 1.0:
         out.print(f"compiling the engine took {compile_seconds:.1f} s more (once per tdlab version and kind of "
                   "study: the compiled code is cached, so later runs start in seconds)")
-    out.print(f"run folder: {target}")
+    out.print(f"run folder: {target}", markup=False, highlight=False)  # paths are user text
     if plots:
-        out.print(f"figures:    {target / rundir.PLOTS_DIR}")
+        out.print(f"figures:    {target / rundir.PLOTS_DIR}", markup=False, highlight=False)
+        _print_skipped(target / rundir.PLOTS_DIR)
+
+
+def _print_skipped(folder: Path) -> None:
+    """The figures a run folder lacks and why (``plots/skipped.txt``), one line each."""
+    from tdlab.plots import SKIPPED_FILE
+
+    note = folder / SKIPPED_FILE
+    if note.is_file():
+        for line in note.read_text().splitlines():
+            out.print(f"  not drawn: {line}", markup=False, highlight=False)
 
 
 def _mention_kept_work(target: Path) -> None:
@@ -213,7 +240,8 @@ def plot(directory: Path = typer.Argument(..., help="A run folder written by `td
         _fail(str(exc))
         return
     for path in files:
-        out.print(str(path))
+        out.print(str(path), markup=False, highlight=False)
+    _print_skipped(Path(directory) / "plots")
 
 
 @app.command()
@@ -274,7 +302,7 @@ def render(
         _fail(str(exc))
         return
 
-    table = Table(title=f"agent {agent} ({trained.label}), greedy", header_style="bold")
+    table = Table(title=f"agent {agent} ({escape(str(trained.label))}), greedy", header_style="bold")
     for column in ("episode", "seed", "return", "steps"):
         table.add_column(column, justify="right")
     for i, episode in enumerate(recorded):
@@ -391,7 +419,7 @@ def main() -> None:
     try:
         app()
     except UserError as exc:  # pragma: no cover - commands catch their own
-        console.print(f"[bold red]error:[/] {exc}")
+        console.print(f"[bold red]error:[/] {escape(str(exc))}")
         sys.exit(EXIT_BAD_INPUT)
 
 

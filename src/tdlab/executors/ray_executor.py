@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import socket
+import sys
 import time
 from contextlib import contextmanager
 from typing import Any, Iterator
@@ -185,7 +186,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
             rows = shard.rows
             shard_log = log_rows(log, rows)
             payload = ShardInput(shard.number, [agents[k] for k in rows], [compiled[k] for k in rows], shard_log,
-                                 next_episode[rows].copy(), tdlab.__version__, source)
+                                 next_episode[rows].copy(), tdlab.__version__, source, tuple(sys.path))
             pending[task.remote(payload, board)] = shard
         shown: dict[int, tuple[int, int]] = {}
 

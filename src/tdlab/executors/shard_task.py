@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import platform
 import socket
+import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -48,6 +49,9 @@ class ShardInput:
     start: np.ndarray
     tdlab_version: str
     source: str
+    #: The driver's ``sys.path``: folders that exist on the node are appended to the worker's, so
+    #: that ``env.import`` finds a user's module there as it does on the driver.
+    python_path: tuple[str, ...] = ()
 
 
 @dataclass
@@ -132,6 +136,9 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
                            f"tdlab {shard.tdlab_version} (source {shard.source}): install the same tdlab on every node")
     numba.set_num_threads(min(task_cpus(), numba.config.NUMBA_NUM_THREADS))
     make_writable(shard)
+    for folder in shard.python_path:
+        if folder and folder not in sys.path and os.path.isdir(folder):
+            sys.path.append(folder)
     done = [0, 0]
     last_report = [time.monotonic()]
 

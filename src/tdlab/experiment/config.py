@@ -18,7 +18,7 @@ A study has these top-level keys (they are the user interface; keep the names):
 | grid           | dotted key → list of values; the cross product are configurations |
 | cases          | a list of configurations (dotted key → value, optional ``label``), crossed with ``grid`` |
 | snapshots      | moments (episode indices, ``half``, ``end``) to store every agent's Q-table |
-| plots          | optional hints for the figures (which key to colour, facet, …)   |
+| plots          | optional hints for the figures (facets, heatmap axes, window)    |
 """
 
 from __future__ import annotations
@@ -263,7 +263,8 @@ class Study(Strict):
     evaluation: Evaluation | None = None
     grid: dict[str, list[Any]] = {}
     cases: list[dict[str, Any]] = []
-    snapshots: list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]] = []
+    snapshots: Annotated[list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]],
+                         Field(max_length=10_000)] = []  # each moment stores every agent's table
     plots: PlotHints = PlotHints()
 
     def env_kwargs(self) -> dict[str, Any]:
@@ -356,6 +357,20 @@ class Study(Strict):
             raise ValueError(
                 f"learner.q_init: the linear learner starts from w = 0, so q_init must be 0 (got {self.learner.q_init})"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _heatmap_dimensions_exist(self):
+        hints = self.plots.value_heatmap
+        if isinstance(self.features, BinsFeatures) and "value_heatmap" in self.plots.model_fields_set:
+            n = len(self.features.bins)
+            y = hints.y if hints.y is not None else (1 if n == 2 else 2)
+            for name, value in (("x", hints.x), ("y", y)):
+                if value >= n:
+                    raise ValueError(f"plots.value_heatmap.{name}: the observation has dimensions 0 … {n - 1} "
+                                     f"(got {value})")
+            if hints.x == y:
+                raise ValueError(f"plots.value_heatmap: x and y must be two different dimensions (both {y})")
         return self
 
     @field_validator("grid", mode="after")

@@ -14,11 +14,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
-import yaml
 from pydantic import ValidationError
 
 from tdlab.errors import UserError
+from tdlab.excerpt import excerpt, shorten
 from tdlab.experiment.config import Study
+from tdlab.reading import STUDY_LIMITS, load_yaml, read_text
 
 PRESET_PACKAGE = "tdlab.experiment"
 PRESET_FOLDER = "presets"
@@ -48,10 +49,7 @@ def preset_descriptions() -> dict[str, str]:
 
 # --------------------------------------------------------------------- reading
 def _parse_yaml(text: str, origin: str) -> dict:
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise UserError(f"{origin}: not valid YAML ({exc})".replace("\n", " ")) from None
+    data = load_yaml(text, origin, STUDY_LIMITS)  # bounded: size, nesting, alias expansion
     if not isinstance(data, dict):
         raise UserError(f"{origin}: a study must be a YAML mapping of keys, got {type(data).__name__}")
     return data
@@ -69,11 +67,7 @@ def read_study(source: str | Path | dict | Study) -> dict:
     if text in presets and not path.exists():
         return _parse_yaml(presets[text].read_text(), f"preset {text}")
     if path.suffix in (".yaml", ".yml") or path.exists():
-        try:
-            content = path.read_text()
-        except OSError as exc:
-            raise UserError(f"{text}: cannot read the study file ({exc.strerror})") from None
-        return _parse_yaml(content, text)
+        return _parse_yaml(read_text(path, STUDY_LIMITS, "study file"), text)
     raise UserError(f"unknown preset or file '{text}' (presets: {', '.join(sorted(presets))})")
 
 
@@ -81,15 +75,16 @@ def read_study(source: str | Path | dict | Study) -> dict:
 def parse_assignment(text: str) -> tuple[str, Any]:
     """``'learner.alpha=0.01'`` → ``('learner.alpha', 0.01)``, the value parsed as YAML."""
     if "=" not in text:
-        raise UserError(f"--set {text!r}: expected KEY=VALUE, e.g. learner.alpha=0.01")
+        raise UserError(f"--set {excerpt(text)}: expected KEY=VALUE, e.g. learner.alpha=0.01")
     key, value = text.split("=", 1)
     key = key.strip()
     if not key:
-        raise UserError(f"--set {text!r}: the key before '=' is empty")
+        raise UserError(f"--set {excerpt(text)}: the key before '=' is empty")
     try:
-        return key, yaml.safe_load(value)
-    except yaml.YAMLError:
-        raise UserError(f"--set {key}: the value {value!r} is not valid YAML") from None
+        key.encode("utf-8")
+    except UnicodeEncodeError:  # a shell argument whose bytes are not UTF-8 (surrogate escapes)
+        raise UserError(f"--set {excerpt(key)}: the key is not valid UTF-8 text") from None
+    return key, load_yaml(value, f"--set {excerpt(key)[1:-1]}", STUDY_LIMITS)
 
 
 def set_dotted(data: dict, key: str, value: Any) -> None:
@@ -98,7 +93,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
     if head == "grid" and rest:
         grid = data.setdefault("grid", {})
         if not isinstance(grid, dict):
-            raise UserError(f"grid: expected a mapping of dotted keys to lists, got {grid!r}")
+            raise UserError(f"grid: expected a mapping of dotted keys to lists, got {excerpt(grid)}")
         grid[rest] = value
         return
     node = data
@@ -108,7 +103,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
         if child is None:
             child = node[part] = {}
         if not isinstance(child, dict):
-            raise UserError(f"{'.'.join(parts[:depth + 1])}: is {child!r}, not a mapping, so {key} cannot be set")
+            raise UserError(f"{'.'.join(parts[:depth + 1])}: is {excerpt(child)}, not a mapping, so {key} cannot be set")
         node = child
     node[parts[-1]] = value
 
@@ -157,6 +152,7 @@ def apply_overrides(data: dict, overrides: dict[str, Any], notices: list[str] | 
     override that relabelled cases.
     """
     data = copy.deepcopy(data)
+    varied_before = _varied_keys(data)
     for key, value in overrides.items():
         if not key.startswith("grid.") and key not in ("grid", "cases"):
             grid = data.get("grid")
@@ -195,7 +191,17 @@ def apply_overrides(data: dict, overrides: dict[str, Any], notices: list[str] | 
     for case in data.get("cases") or []:
         if isinstance(case, dict):
             case.pop(OVERRIDDEN, None)
+    for gone in varied_before - _varied_keys(data):  # e.g. `grid={}`: hints naming its keys are moot
+        _drop_plot_hints(data, gone)
     return data
+
+
+def _varied_keys(data: dict) -> set[str]:
+    """The keys a study's grid and cases vary (``case`` too when it has cases)."""
+    grid = data.get("grid") if isinstance(data.get("grid"), dict) else {}
+    cases = data.get("cases") if isinstance(data.get("cases"), list) else []
+    keys = set(grid) | {k for c in cases if isinstance(c, dict) for k in c if k not in ("label", OVERRIDDEN)}
+    return keys | ({"case"} if cases else set())
 
 
 def _drop_plot_hints(data: dict, key: str) -> None:
@@ -256,6 +262,7 @@ _TYPE_ERRORS = {"float_type", "float_parsing", "int_type", "int_parsing", "model
 
 def _describe(error: dict, raw: dict) -> str:
     where, _ = _location(error["loc"], raw)
+    where = shorten(where, 80)  # a key is user text too
     kind = error["type"]
     if kind == "extra_forbidden":
         return f"{where}: unknown key"
@@ -268,7 +275,7 @@ def _describe(error: dict, raw: dict) -> str:
         return message
     if kind == "value_error" and isinstance(error.get("input"), dict):
         return f"{where}: {message}"
-    return f"{where}: {message} (got {error.get('input')!r})"
+    return f"{where}: {message} (got {excerpt(error.get('input'))})"
 
 
 def validate(raw: dict, context: str = "") -> Study:
@@ -335,7 +342,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
     merged: dict[int, list[str]] = {}
     for case_index, case in enumerate(cases):
         if not isinstance(case, dict):
-            raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {case!r}")
+            raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {excerpt(case)}")
         case = dict(case)
         label_of_case = case.pop("label", None)
         if raw.get("cases") and label_of_case is None:
@@ -347,7 +354,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
                 if key.startswith("grid.") or key in ("grid", "cases", "seeds", "seed", "name"):
                     raise UserError(f"{key}: cannot be varied by a grid or a case")
                 set_dotted(resolved, key, copy.deepcopy(value))
-            where = ", ".join(f"{k}={readable(v)!r}" for k, v in values.items())
+            where = ", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items())
             config = validate(resolved, context=f"in configuration ({where}): " if where else "")
             parts = [str(label_of_case)] if label_of_case is not None else []
             parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in zip(keys, combo)]

@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from tdlab.envs.labels import action_names, observation_labels
-from tdlab.plots.style import caption, plt, save
+from tdlab.plots.style import MAX_DRAWABLE, caption, drawable, plt, save
 from tdlab.plots.value_heatmaps import slug
 
 POLICY_COLOURS = ["#4c72b0", "#dddddd", "#c44e52", "#55a868", "#8172b2", "#ccb974"]
@@ -26,7 +26,8 @@ def mean_q_grid(tables: list[np.ndarray], bins: list[int]) -> np.ndarray:
     return np.mean([t.reshape((t.shape[0], *bins)) for t in tables], axis=0)
 
 
-def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
+def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] | None = None) -> list[Path]:
+    """One figure per 2-D binned tabular configuration with snapshots; ``skipped`` receives the ones with no data."""
     moments = results.run.get("snapshots") or []
     written = []
     if len(moments) < 1:
@@ -41,10 +42,14 @@ def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
         grids = []
         for moment in chosen:
             tables = [results.snapshots.get(f"{a}/{moment['label']}") for a in members]
-            tables = [t for t in tables if t is not None and np.isfinite(t).all()]
+            tables = [t for t in tables if t is not None and drawable(t)]
             grids.append(mean_q_grid(tables, bins) if tables else None)
         finite = [g for g in grids if g is not None]
+        name = f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"
         if not finite:
+            if skipped is not None:
+                skipped[name] = (f"neither the first nor the last snapshot has a Q-table that is finite and "
+                                 f"within ±{MAX_DRAWABLE:g} (the seeds diverged, or Q is too large to draw)")
             continue
         n_actions = finite[0].shape[0]
         names = action_names(study.env.id, n_actions)
@@ -87,5 +92,5 @@ def plot_q_maps(results, configurations, folder: Path) -> list[Path]:
         caption(fig, "Q(s, a) of each action over the 2-D binned state before and after training, averaged over "
                      "seeds; a dot marks the cells where that action is greedy for the averaged table (ties to the "
                      "lowest action); the last column maps the greedy action.")
-        written.append(save(fig, folder / f"q_values_{configuration.index:02d}_{slug(configuration.label)}.png"))
+        written.append(save(fig, folder / name))
     return written

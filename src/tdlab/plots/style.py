@@ -9,6 +9,10 @@ import matplotlib
 matplotlib.use("Agg")  # figures are files; never open a window from a run
 import matplotlib.pyplot as plt  # noqa: E402
 
+# Titles and legends show user text (study names, case labels, values): a "$" there is a dollar,
+# never the start of mathtext, whose parse errors would otherwise stop a figure.
+matplotlib.rcParams["text.parse_math"] = False
+
 DPI = 120
 
 
@@ -65,3 +69,20 @@ def facet_keys(varying: dict[str, list], hints: dict) -> tuple[str | None, str |
 def short(key: str) -> str:
     """The last part of a dotted key: the name a legend shows."""
     return key.rsplit(".", 1)[-1]
+
+
+class NoData(Exception):
+    """A figure has nothing to draw (e.g. every agent diverged); the message says why, for ``skipped.txt``."""
+
+
+#: Largest magnitude a figure draws: matplotlib's axis and colour-bar arithmetic overflows near
+#: the float64 maximum (1.8e308), so values beyond this are reported instead of drawn.
+MAX_DRAWABLE = 1e300
+
+
+def drawable(values) -> bool:
+    """Whether every value is finite and within ±:data:`MAX_DRAWABLE` (an empty array is drawable)."""
+    import numpy as np
+
+    values = np.asarray(values, dtype=float)
+    return bool(np.isfinite(values).all() and (np.abs(values) <= MAX_DRAWABLE).all())
