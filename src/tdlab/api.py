@@ -76,11 +76,12 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         if agent.unit_W.size:
             learned[f"{agent.index}/unit_W"] = agent.unit_W
             learned[f"{agent.index}/unit_b"] = agent.unit_b
-    from tdlab import __version__
+    from tdlab import __version__, provenance
 
     run_info = {
         "tdlab": __version__,
         "numba": numba.__version__,
+        **provenance.environment(),
         "threads": numba.get_num_threads(),
         "engine": sorted({"compiled" if c else "python" for c in prepared.compiled}),
         "agents": len(prepared.agents),

@@ -5,6 +5,7 @@
     tdlab plot DIR                        redraw a run folder's figures
     tdlab render DIR --agent K --out F    a GIF/MP4 of agent K's greedy episodes (or --window)
     tdlab export DIR --agent K --out F    agent K's greedy policy as JSON, for tdlab/runtime.py
+    tdlab report RUN [RUN ...] --out F    one self-contained HTML report of a run or a comparison
 
 Bad input ends with one message naming the key and value, exit status 2, and
 nothing written.
@@ -288,6 +289,33 @@ def export(
     out.print(f"  observation: {', '.join(policy.observation_names)}", soft_wrap=True, markup=False, highlight=False)
     out.print(f"  read it with {Path(runtime.__file__)} (standard library only): "
               "Policy.load(FILE).act(observation)", soft_wrap=True, markup=False, highlight=False)
+
+
+@app.command()
+def report(
+    runs: List[Path] = typer.Argument(..., help="One or more run folders written by `tdlab run`."),
+    out_file: Path = typer.Option(..., "--out", "-o", help="HTML file to write (one self-contained page)."),
+    curves: List[str] = typer.Option([], "--curve", help="A configuration whose learning curve is overlaid: LABEL, "
+                                     "RUN:LABEL or #N; repeatable (default with several runs: the best of each)."),
+    title: Optional[str] = typer.Option(None, "--title", help="The page's title (default: the study's name)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out file."),
+) -> None:
+    """Write one self-contained HTML report of one run, or a comparison of several.
+
+    Summary table (sortable), every figure with its caption, the resolved study,
+    provenance; with several runs first their studies side by side, one summary
+    table and chosen learning curves overlaid.  Figures are embedded: the file
+    needs no network, reads on a phone and prints to PDF.
+    """
+    from tdlab.report import report as write_report
+
+    try:
+        written = write_report(runs, out_file, force=force, curves=curves, title=title)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+    out.print(f"wrote {written} ({written.stat().st_size / 1e6:.1f} MB, {len(runs)} run{'s' if len(runs) != 1 else ''})",
+              soft_wrap=True, markup=False, highlight=False)
 
 
 def main() -> None:
