@@ -80,7 +80,7 @@ def combined_summary(runs: list[RunView]) -> tables.Table:
     columns = [tables.Column("run", numeric=False, title="the run folder"),
                tables.Column("configuration", numeric=False, title="what the configuration runs")]
     table = tables.Table("Final performance of every configuration of every run, over seeds",
-                         columns + [stat.column for stat in stats])
+                         columns + [stat.column for stat in stats], row_header=1)
     for run in runs:
         for _, row in run.results.summary.iterrows():
             table.rows.append([tables.text(run.key), tables.text(row["label"]), *tables.stat_cells(row, stats)])

@@ -121,25 +121,38 @@ def data_uri(png: bytes) -> str:
 
 
 def summary_table(results: Results, caption: str) -> tables.Table:
-    """The run's summary: one row per configuration, the varied keys, then the statistics."""
+    """The run's summary: one row per configuration, the varied keys, then the statistics.
+
+    A study with cases leads with the configuration's label (the case says what
+    it runs); a pure grid leads with its index, and its keys, one sortable
+    column each, say the rest (its label only repeats them: it is the index
+    cell's tooltip).
+    """
     summary = results.summary
     stats = tables.stats_present([summary])
     keys = [c for c in summary.columns if "." in c]
     if "case" in summary.columns and summary["case"].astype(str).tolist() != summary["label"].astype(str).tolist():
         keys.insert(0, "case")  # a case column that only repeats the label says nothing new
-    columns = [tables.Column("configuration", numeric=False, title="what the configuration runs"),
-               tables.Column("#", numeric=True, title="the configuration's index (config)")]
-    columns += [tables.Column(key, "varied keys", numeric=_numeric(summary[key]), title=f"the value of {key}")
-                for key in keys]
+    grid_only = bool(keys) and "case" not in summary.columns
+    lead = [] if grid_only else [tables.Column("configuration", numeric=False, title="what the configuration runs")]
+    lead.append(tables.Column("#", numeric=True, title="the configuration's index (config)"))
+    shorts = [key.rsplit(".", 1)[-1] for key in keys]
+    headers = [short if shorts.count(short) == 1 else key for key, short in zip(keys, shorts)]
+    columns = lead + [tables.Column(header, "varied keys", numeric=_numeric(summary[key]), title=f"the value of {key}")
+                      for key, header in zip(keys, headers)]
     columns += [stat.column for stat in stats]
     table = tables.Table(caption, columns)
     for _, row in summary.iterrows():
-        cells = [tables.text(row["label"]), tables.integer(row["config"])]
+        index = tables.integer(row["config"])
+        if grid_only:
+            cells = [tables.Cell(index.text, index.sort, title=str(row["label"]))]
+        else:
+            cells = [tables.text(row["label"]), index]
         cells += [tables.number(row[k], 6) if _numeric(summary[k]) else tables.text(row[k]) for k in keys]
         table.rows.append(cells + tables.stat_cells(row, stats))
     for column_key in (("final training return", "mean"), ("greedy test return", "mean")):
         tables.mark_best(table, column_key)
-    _tidy_numbers(table, keys, summary)
+    _tidy_numbers(table, keys, summary, first=len(lead))
     return table
 
 
@@ -149,9 +162,8 @@ def _numeric(series) -> bool:
     return pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series)
 
 
-def _tidy_numbers(table: tables.Table, keys: list[str], summary) -> None:
+def _tidy_numbers(table: tables.Table, keys: list[str], summary, first: int) -> None:
     """Show a numeric key column's values as written (0.001, not 0.001000)."""
-    first = 2
     for offset, key in enumerate(keys):
         if not _numeric(summary[key]):
             continue

@@ -23,6 +23,7 @@ class Cell:
     numeric: bool = True
     classes: tuple[str, ...] = ()
     note: str = ""                   # a word beside the value (e.g. "best"), also read by screen readers
+    title: str = ""                  # a tooltip (e.g. a grid configuration's label on its index)
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class Table:
     columns: list[Column]
     rows: list[list[Cell]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    row_header: int = 0              # the column whose cells are the rows' headers (th scope="row")
 
     @property
     def groups(self) -> list[tuple[str, int]]:
@@ -158,4 +160,4 @@ def mark_best(table: Table, column_header: tuple[str, str]) -> None:
     for row in table.rows:
         cell = row[index]
         if cell.sort and float(cell.sort) == best:
-            row[index] = Cell(cell.text, cell.sort, cell.numeric, cell.classes + ("best",), "best")
+            row[index] = Cell(cell.text, cell.sort, cell.numeric, cell.classes + ("best",), "best", cell.title)
