@@ -120,6 +120,21 @@ def test_per_configuration_figures_name_their_configuration(runs):
     assert len(heatmaps) == 4 and all("before training (episode 0)" in f.caption for f in heatmaps)
 
 
+def test_a_figure_that_is_not_a_png_is_left_out_and_an_unknown_one_is_shown_and_said_so(runs, tmp_path):
+    import shutil
+
+    folder = tmp_path / "run"
+    shutil.copytree(runs["cartpole"], folder)
+    (folder / "plots" / "broken.png").write_text("<svg onload=alert(1)>")
+    shutil.copy(folder / "plots" / "final_returns.png", folder / "plots" / "my_own_figure.png")
+    html = tdlab.report(folder, out=tmp_path / "r.html").read_text()
+    assert "broken.png: not a PNG image, left out" in html and "onload" not in html
+    view = read_run(folder, "run", "run-1")
+    mine = next(f for f in view.figures if f.file == "my_own_figure.png")
+    assert "has no description of" in mine.caption and view.figures[-1] is mine  # unknown figures come last
+    assert len(Page(html).all("img")) == len(list((runs["cartpole"] / "plots").glob("*.png"))) + 1
+
+
 def test_docs_figures_table_lists_exactly_the_registered_figures():
     text = (DOCS / "figures.md").read_text()
     rows = [line.strip().strip("|").split("|") for line in text.splitlines() if line.startswith("| `")]
@@ -213,3 +228,16 @@ def test_hostile_name_label_and_description_are_escaped(tmp_path):
     assert "&lt;script&gt;window.__pwned = 1&lt;/script&gt;" in html
     text = "".join(page.text)
     assert name in text and label in text and description in text
+
+
+def test_one_run_with_chosen_curves_overlays_them_under_its_summary(runs, tmp_path):
+    html = tdlab.report(runs["mountaincar"], out=tmp_path / "mc.html", curves=["#0", "#1"]).read_text()
+    page = Page(html)
+    n_png = len(list((runs["mountaincar"] / "plots").glob("*.png")))
+    assert len(page.all("img")) == n_png + 1
+    overlay = next(img for img in page.all("img") if img["alt"].startswith("Line chart of the return per training "
+                                                                          "episode of 2 chosen configurations"))
+    labels = list(read_run(runs["mountaincar"], "mc", "run-1").labels.values())
+    assert all(label in overlay["alt"] for label in labels)
+    assert html.index('id="overlay"') < html.index('id="run-1-mountaincar-figures"')
+    assert "chosen with --curve" in html

@@ -86,6 +86,11 @@ def combined_summary(runs: list[RunView]) -> tables.Table:
             table.rows.append([tables.text(run.key), tables.text(row["label"]), *tables.stat_cells(row, stats)])
     for column_key in (("final training return", "mean"), ("greedy test return", "mean")):
         tables.mark_best(table, column_key)
+    import pandas as pd
+
+    from tdlab.report.run_view import summary_notes
+
+    table.notes = summary_notes(pd.concat([run.results.summary for run in runs], ignore_index=True))
     return table
 
 

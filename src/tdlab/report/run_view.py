@@ -153,7 +153,25 @@ def summary_table(results: Results, caption: str) -> tables.Table:
     for column_key in (("final training return", "mean"), ("greedy test return", "mean")):
         tables.mark_best(table, column_key)
     _tidy_numbers(table, keys, summary, first=len(lead))
+    table.notes = summary_notes(summary)
     return table
+
+
+def summary_notes(summary) -> list[str]:
+    """What the summary's columns measure, in this run's numbers."""
+    notes = []
+    if "final_window" in summary.columns and len(summary):
+        windows = sorted({int(w) for w in summary["final_window"].dropna()})
+        notes.append("Final training return: each seed's mean return over its last "
+                     f"{' or '.join(str(w) for w in windows)} training episodes (10%), under the ε-greedy behaviour "
+                     "policy, then the mean over seeds.")
+    if "test_return_mean" in summary.columns:
+        notes.append("Greedy test return: the greedy policy (ε = 0, ties to the lowest action, no learning) after "
+                     "training, each seed's mean over its test episodes, then the mean over seeds.")
+    notes.append("95% CI: percentile bootstrap of the mean over seeds (2,000 resamples). IQM: the interquartile "
+                 "mean, the mean of the middle 50% of the seeds. Diverged seeds are left out of every statistic and "
+                 "counted in the last column.")
+    return notes
 
 
 def _numeric(series) -> bool:
@@ -173,22 +191,40 @@ def _tidy_numbers(table: tables.Table, keys: list[str], summary, first: int) -> 
                 row[first + offset] = tables.Cell(f"{float(cell.sort):g}", cell.sort)
 
 
+def _setting(config: dict, key: str, varied: set[str]) -> str:
+    """A setting as the summary's key columns show it, or "varied" when the grid or the cases change it."""
+    from tdlab.experiment.study import readable
+
+    if key in varied:
+        return "varied (see the summary)"
+    section, name = key.split(".", 1)
+    value = (config.get(section) or {}).get(name)
+    return "—" if value is None else str(readable(value))
+
+
 def header_facts(results: Results) -> list[tuple[str, str]]:
-    """The lines under the run's title: environment, learner, design, length."""
+    """The lines under the run's title: environment, learner and its step sizes, exploration, design, length."""
     config = results.config
     env = config.get("env") or {}
     learner = config.get("learner") or {}
     features = config.get("features") or {}
+    varied = {c for c in results.summary.columns if "." in c}
+    for case in config.get("cases") or []:
+        varied |= {k for k in (case if isinstance(case, dict) else {}) if k != "label"}
     n_configs = len(labels_of(results))
     seeds = config.get("seeds")
     agents = results.run.get("agents", len(results.agents))
-    facts = [("environment", f"{env.get('id', '?')}" + (f", capped at {env['max_episode_steps']} steps"
-                                                        if env.get("max_episode_steps") else "")),
-             ("learner", f"{learner.get('kind', '?')} {learner.get('rule', '')}".strip()
-              + (f" on {features.get('kind')} features" if features.get("kind") else "")),
-             ("design", f"{n_configs} configuration{'s' if n_configs != 1 else ''} × {seeds} seeds = {agents} agents"),
-             ("episodes", f"{config.get('episodes')} training, {config.get('test_episodes', 0)} greedy test per agent")]
-    return facts
+    return [
+        ("environment", f"{env.get('id', '?')}" + (f", capped at {env['max_episode_steps']} steps"
+                                                   if env.get("max_episode_steps") else "")),
+        ("learner", f"{learner.get('kind', '?')} {learner.get('rule', '')}".strip()
+         + (f" on {features.get('kind')} features" if features.get("kind") else "")),
+        ("step size, discount", f"α = {_setting(config, 'learner.alpha', varied)}, "
+                                f"γ = {_setting(config, 'learner.gamma', varied)}"),
+        ("exploration", f"ε = {_setting(config, 'exploration.epsilon', varied)}"),
+        ("design", f"{n_configs} configuration{'s' if n_configs != 1 else ''} × {seeds} seeds = {agents} agents"),
+        ("episodes", f"{config.get('episodes')} training, {config.get('test_episodes', 0)} greedy test per agent"),
+    ]
 
 
 def _seconds(value) -> str:
