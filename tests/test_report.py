@@ -170,6 +170,23 @@ def test_comparison_marks_what_differs_and_overlays_the_best_of_each(runs, tmp_p
     assert len(page.all("img")) == n_figures + 1  # and the overlay
 
 
+def test_highlights_compare_returns_only_within_one_environment(runs):
+    views = [read_run(runs["cartpole"], "cartpole", "a"), read_run(runs["cartpole-fast"], "cartpole-fast", "b"),
+             read_run(runs["robot"], "robot", "c")]
+    lines = compare.combined_highlights(views)
+    cartpole = [line for line in lines if line.startswith("CartPole-v0 — ")]
+    robot = [line for line in lines if line.startswith("tdlab/CollisionAvoidance-v0 — ")]
+    assert len(cartpole) + len(robot) == len(lines) and cartpole and robot
+    summaries = [v.results.summary.assign(run=v.key) for v in views[:2]]
+    best = max(summaries, key=lambda s: s["final_return_mean"].max())
+    row = best.loc[best["final_return_mean"].idxmax()]
+    assert f"Best final training return: {row['run']}: {row['label']} — {row['final_return_mean']:,.2f}" in cartpole[0]
+    assert robot[0].startswith("tdlab/CollisionAvoidance-v0 — Final training return: robot: ")  # one configuration
+    table = compare.combined_summary(views)
+    best_rows = [row[1].text for row in table.rows if any("best" in cell.classes for cell in row)]
+    assert row["label"] in best_rows and "robot-collision-avoidance" not in best_rows
+
+
 def test_curve_choice_by_label_run_and_index(runs):
     views = [read_run(runs["cartpole"], "cartpole", "a"), read_run(runs["cartpole-fast"], "cartpole-fast", "b")]
     both = compare.choose_curves(views, ["GLIE b=2221"])

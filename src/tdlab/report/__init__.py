@@ -84,6 +84,7 @@ def build_context(runs: Iterable[str | Path] | str | Path, curves: list[str] | N
             "studies": compare.side_by_side([v.results.config for v in views]),
             "provenance": compare.provenance_side_by_side(views),
             "summary": compare.combined_summary(views),
+            "highlights": compare.combined_highlights(views),
         }
     if several or curves:
         choices = compare.choose_curves(views, list(curves or []))

@@ -81,17 +81,41 @@ def combined_summary(runs: list[RunView]) -> tables.Table:
                tables.Column("configuration", numeric=False, title="what the configuration runs")]
     table = tables.Table("Final performance of every configuration of every run, over seeds",
                          columns + [stat.column for stat in stats], row_header=1)
+    groups = []
     for run in runs:
         for _, row in run.results.summary.iterrows():
             table.rows.append([tables.text(run.key), tables.text(row["label"]), *tables.stat_cells(row, stats)])
+            groups.append(env_id(run))
     for column_key in (("final training return", "mean"), ("greedy test return", "mean")):
-        tables.mark_best(table, column_key)
+        tables.mark_best(table, column_key, groups)
     import pandas as pd
 
     from tdlab.report.run_view import summary_notes
 
     table.notes = summary_notes(pd.concat([run.results.summary for run in runs], ignore_index=True))
     return table
+
+
+def env_id(run: RunView) -> str:
+    return str((run.results.config.get("env") or {}).get("id", ""))
+
+
+def combined_highlights(runs: list[RunView]) -> list[str]:
+    """The best configurations over the runs, each named with its run; returns are compared within one environment."""
+    import pandas as pd
+
+    from tdlab.report.run_view import highlights
+
+    envs = list(dict.fromkeys(env_id(run) for run in runs))
+    lines = []
+    for env in envs:
+        frames = [run.results.summary.assign(_run=run.key) for run in runs
+                  if env_id(run) == env and len(run.results.summary)]
+        if not frames:
+            continue
+        found = highlights(pd.concat(frames, ignore_index=True), lambda row: f"{row['_run']}: {row['label']}")
+        lines += [f"{env} — {line}" if len(envs) > 1 else line for line in found]
+    return lines
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ class RunView:
     figures: list[Figure]
     left_out: list[str] = field(default_factory=list)
     provenance: list[tuple[str, str]] = field(default_factory=list)
+    highlights: list[str] = field(default_factory=list)
 
     @property
     def labels(self) -> dict[int, str]:
@@ -155,6 +156,52 @@ def summary_table(results: Results, caption: str) -> tables.Table:
     _tidy_numbers(table, keys, summary, first=len(lead))
     table.notes = summary_notes(summary)
     return table
+
+
+def _best_line(summary, what: str, column: str, low: str | None, high: str | None, as_percent: bool,
+               name_of) -> str | None:
+    if column not in summary.columns:
+        return None
+    finite = summary[summary[column].notna()]
+    if len(finite) < 1:
+        return None
+    top = finite[column].max()
+    if as_percent and top == 0:
+        return f"{what}: 0% — no configuration succeeded."
+    best = finite[finite[column] == top]
+    row = best.iloc[0]
+    if len(finite) == 1:  # one configuration: nothing to be best among
+        what = what.removeprefix("Best ").capitalize()
+    show = (lambda v: f"{float(v):.1%}") if as_percent else (lambda v: f"{float(v):,.2f}")
+    interval = (f" (95% CI [{show(row[low])}, {show(row[high])}])"
+                if low and high and low in row.index and pd_notna(row[low]) and pd_notna(row[high]) else "")
+    ties = f", tied with {len(best) - 1} other{'s' if len(best) > 2 else ''}" if len(best) > 1 else ""
+    return f"{what}: {name_of(row)} — {show(top)}{interval}{ties}."
+
+
+def pd_notna(value) -> bool:
+    import pandas as pd
+
+    return bool(pd.notna(value))
+
+
+def highlights(summary, name_of=lambda row: str(row["label"])) -> list[str]:
+    """One line each: the best mean final training return, greedy test return and test success rate, and divergences."""
+    if not len(summary):
+        return []
+    lines = [
+        _best_line(summary, "Best final training return", "final_return_mean", "final_return_ci_low",
+                   "final_return_ci_high", False, name_of),
+        _best_line(summary, "Best greedy test return", "test_return_mean", "test_return_ci_low",
+                   "test_return_ci_high", False, name_of),
+        _best_line(summary, "Best greedy test success rate", "test_success_rate_mean", "test_success_rate_ci_low",
+                   "test_success_rate_ci_high", True, name_of),
+    ]
+    if "diverged" in summary.columns and "seeds" in summary.columns:
+        diverged, seeds = int(summary["diverged"].sum()), int(summary["seeds"].sum())
+        lines.append(f"Diverged: {diverged} of {seeds} agents (left out of the statistics)." if diverged
+                     else f"No agent diverged ({seeds} agents).")
+    return [line for line in lines if line]
 
 
 def summary_notes(summary) -> list[str]:
@@ -324,4 +371,5 @@ def read_run(folder: str | Path, key: str, anchor: str) -> RunView:
         study_yaml=yaml.safe_dump(config, sort_keys=False, allow_unicode=True),
         summary=summary_table(results, f"Final performance of every configuration of {name}, over seeds"),
         figures=figures, left_out=left_out, provenance=provenance(results, path),
+        highlights=highlights(results.summary),
     )

@@ -148,16 +148,23 @@ def stat_cells(row: pd.Series, stats: list[Stat]) -> list[Cell]:
     return [stat.cell(row) if stat.needs in row.index else Cell(MISSING) for stat in stats]
 
 
-def mark_best(table: Table, column_header: tuple[str, str]) -> None:
-    """Mark the row(s) with the highest value of the column (group, header) as "best"."""
+def mark_best(table: Table, column_header: tuple[str, str], groups: list[str] | None = None) -> None:
+    """Mark the row(s) with the highest value of the column (group, header) as "best".
+
+    ``groups`` (one per row) keeps rows that are not comparable apart (runs on
+    different environments): the best is marked within each group.
+    """
     index = next((i for i, c in enumerate(table.columns) if (c.group, c.header) == column_header), None)
     if index is None:
         return
-    values = [float(row[index].sort) for row in table.rows if row[index].sort]
-    if len(set(values)) < 2:
-        return  # one value, or all tied: no row stands out
-    best = max(values)
-    for row in table.rows:
-        cell = row[index]
-        if cell.sort and float(cell.sort) == best:
-            row[index] = Cell(cell.text, cell.sort, cell.numeric, cell.classes + ("best",), "best", cell.title)
+    groups = groups or [""] * len(table.rows)
+    for group in dict.fromkeys(groups):
+        rows = [row for row, g in zip(table.rows, groups) if g == group]
+        values = [float(row[index].sort) for row in rows if row[index].sort]
+        if len(set(values)) < 2:
+            continue  # one value, or all tied: no row stands out
+        best = max(values)
+        for row in rows:
+            cell = row[index]
+            if cell.sort and float(cell.sort) == best:
+                row[index] = Cell(cell.text, cell.sort, cell.numeric, cell.classes + ("best",), "best", cell.title)
