@@ -27,7 +27,8 @@ PHONE = {"width": 390, "height": 844}
 WATCH = """
 window.__violations = [];
 window.__errors = [];
-document.addEventListener("securitypolicyviolation", e => window.__violations.push(e.violatedDirective + " " + e.blockedURI));
+document.addEventListener("securitypolicyviolation",
+                          e => window.__violations.push(e.violatedDirective + " " + e.blockedURI));
 window.addEventListener("error", e => window.__errors.push(String(e.message)));
 """
 

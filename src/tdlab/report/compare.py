@@ -53,8 +53,8 @@ def shown(value) -> str:
     """A value as a reader writes it in a study file: one line of YAML."""
     if isinstance(value, str):
         return value
-    return yaml.safe_dump(value, default_flow_style=True, width=10_000, allow_unicode=True, sort_keys=False).strip().removesuffix(
-        "\n...").removesuffix("...").strip()
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000, allow_unicode=True, sort_keys=False)
+    return text.strip().removesuffix("...").strip()  # a bare scalar ends with YAML's "..." document end
 
 
 def side_by_side(mappings: list[dict]) -> list[SideBySideRow]:

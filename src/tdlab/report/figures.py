@@ -53,7 +53,8 @@ def _seeds(facts: RunFacts) -> str:
 def _diverged(facts: RunFacts) -> str:
     if not facts.diverged:
         return " No seed diverged."
-    return f" {facts.diverged} diverged seed{'s are' if facts.diverged != 1 else ' is'} left out and counted in the legend."
+    are = "seeds are" if facts.diverged != 1 else "seed is"
+    return f" {facts.diverged} diverged {are} left out and counted in the legend."
 
 
 def _learning_curves(facts: RunFacts, _label: str | None) -> str:
@@ -101,13 +102,14 @@ def _moments(facts: RunFacts) -> str:
     return ", ".join(facts.snapshots) if facts.snapshots else "the snapshot moments"
 
 
-def _value_heatmaps(facts: RunFacts, label: str | None) -> str:
-    return ("The state value V(s) = max_a Q(s, a) over two dimensions of the binned state, averaged over the other dimensions' bins and over the "
-            f"{_seeds(facts)}, from the Q-tables stored at {_moments(facts)} (stored before that training episode; "
-            "'end' after the last). One colour scale for all panels.")
+def _value_heatmaps(facts: RunFacts, _label: str | None) -> str:
+    return ("The state value V(s) = max_a Q(s, a) over two dimensions of the binned state, averaged over the "
+            "other dimensions' bins and over the "
+            f"{_seeds(facts)}, from the Q-tables stored at {_moments(facts)} (each before that training episode, "
+            "the end's after the last). One colour scale for all panels.")
 
 
-def _q_values(facts: RunFacts, label: str | None) -> str:
+def _q_values(facts: RunFacts, _label: str | None) -> str:
     return ("Q(s, a) of each action over the 2-D binned state before and "
             f"after training, averaged over the {_seeds(facts)}; dotted cells are where that action is greedy, and "
             "the last panel maps the greedy action.")

@@ -174,12 +174,12 @@ def _best_line(summary, what: str, column: str, low: str | None, high: str | Non
         what = what.removeprefix("Best ").capitalize()
     show = (lambda v: f"{float(v):.1%}") if as_percent else (lambda v: f"{float(v):,.2f}")
     interval = (f" (95% CI [{show(row[low])}, {show(row[high])}])"
-                if low and high and low in row.index and pd_notna(row[low]) and pd_notna(row[high]) else "")
+                if low and high and low in row.index and _notna(row[low]) and _notna(row[high]) else "")
     ties = f", tied with {len(best) - 1} other{'s' if len(best) > 2 else ''}" if len(best) > 1 else ""
     return f"{what}: {name_of(row)} — {show(top)}{interval}{ties}."
 
 
-def pd_notna(value) -> bool:
+def _notna(value) -> bool:
     import pandas as pd
 
     return bool(pd.notna(value))
