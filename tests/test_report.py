@@ -206,6 +206,10 @@ def test_cli_writes_a_report_and_refuses_to_overwrite(runs, tmp_path):
     assert result.exit_code == 0, result.output
     assert "wrote" in result.output and out.is_file()
     assert "<title>Lab 2: exploration</title>" in out.read_text()
+    single = tmp_path / "single.html"
+    assert runner.invoke(app, ["report", str(runs["cartpole"]), "-o", str(single), "--title", "My lab"]).exit_code == 0
+    assert "<h1>My lab</h1>" in single.read_text() and "Study <strong>cartpole-exploration</strong>" in single.read_text()
+    single.unlink()
     before = out.read_bytes()
     again = runner.invoke(app, ["report", str(runs["cartpole"]), "--out", str(out)])
     assert again.exit_code == 2 and "--force" in again.output and "Traceback" not in again.output
