@@ -166,12 +166,12 @@ def _best_line(summary, what: str, column: str, low: str | None, high: str | Non
     if len(finite) < 1:
         return None
     top = finite[column].max()
-    if as_percent and top == 0:
-        return f"{what}: 0% — no configuration succeeded."
-    best = finite[finite[column] == top]
-    row = best.iloc[0]
     if len(finite) == 1:  # one configuration: nothing to be best among
         what = what.removeprefix("Best ").capitalize()
+    if as_percent and top == 0:
+        return f"{what}: 0% — no greedy test episode reached the goal."
+    best = finite[finite[column] == top]
+    row = best.iloc[0]
     show = (lambda v: f"{float(v):.1%}") if as_percent else (lambda v: f"{float(v):,.2f}")
     interval = (f" (95% CI [{show(row[low])}, {show(row[high])}])"
                 if low and high and low in row.index and _notna(row[low]) and _notna(row[high]) else "")
