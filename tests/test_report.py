@@ -262,3 +262,19 @@ def test_one_run_with_chosen_curves_overlays_them_under_its_summary(runs, tmp_pa
     assert all(label in overlay["alt"] for label in labels)
     assert html.index('id="overlay"') < html.index('id="run-1-mountaincar-figures"')
     assert "chosen with --curve" in html
+
+
+def test_provenance_comes_from_run_json_with_python_machine_and_date(runs):
+    import json
+    import os
+    import platform
+
+    run = json.loads((runs["robot"] / "run.json").read_text())
+    assert run["python"] == platform.python_version() and run["machine"]["cores"] == os.cpu_count()
+    # a shared run folder does not name its computer
+    assert set(run["machine"]) == {"system", "processor", "cores"} and platform.node() not in run["machine"].values()
+    shown = dict(read_run(runs["robot"], "robot", "run-1").provenance)
+    assert shown["Python"] == run["python"] and shown["tdlab"] == run["tdlab"] and shown["numba"] == run["numba"]
+    assert f"{os.cpu_count()} cores" in shown["machine"] and shown["date"].endswith("UTC")
+    assert shown["agent-steps"] == f"{run['agent_steps']:,}" and shown["engine"] == "compiled"
+    assert shown["executor"] == "local (one process)" and shown["threads"] == str(run["threads"])
