@@ -293,7 +293,7 @@ def export(
 
 @app.command()
 def report(
-    runs: List[Path] = typer.Argument(..., help="One or more run folders written by `tdlab run`."),
+    runs: List[Path] = typer.Argument(..., metavar="RUN", help="One or more run folders written by `tdlab run`."),
     out_file: Path = typer.Option(..., "--out", "-o", help="HTML file to write (one self-contained page)."),
     curves: List[str] = typer.Option([], "--curve", help="A configuration whose learning curve is overlaid: LABEL, "
                                      "RUN:LABEL or #N; repeatable (default with several runs: the best of each)."),
