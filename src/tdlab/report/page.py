@@ -64,6 +64,8 @@ def check_out_file(path: Path, force: bool) -> Path:
         raise UserError(f"--out {path}: is a folder; give a file name ending in .html")
     if path.exists() and not force:
         raise UserError(f"--out {path}: the file exists; choose another name or pass --force to replace it")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise UserError(f"--out {path}: {path.parent} is not a folder")
     return path
 
 
@@ -74,6 +76,8 @@ def write_atomically(path: Path, html: str) -> Path:
     try:
         with os.fdopen(handle, "w", encoding="utf-8") as stream:
             stream.write(html)
+            stream.flush()
+            os.fsync(stream.fileno())
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(temporary, 0o666 & ~umask)   # mkstemp makes it private; the report gets the usual permissions
