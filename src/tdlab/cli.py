@@ -7,6 +7,7 @@
     tdlab export DIR --agent K --out F    agent K's greedy policy as JSON, for tdlab/runtime.py
     tdlab drive POLICY --robot ROBOT      drive a robot (or the sim) with an exported policy
     tdlab emulate-robot [--fault KIND]    the robot's firmware on a pseudo-terminal, for rehearsals
+    tdlab report RUN [RUN ...] --out F    one self-contained HTML report of a run or a comparison
 
 Bad input ends with one message naming the key and value, exit status 2, and
 nothing written.
@@ -412,6 +413,33 @@ def emulate_robot(
         serve(robot, fault_settings, log, seed=seed)
     finally:
         log.close()
+
+
+@app.command()
+def report(
+    runs: List[Path] = typer.Argument(..., metavar="RUN", help="One or more run folders written by `tdlab run`."),
+    out_file: Path = typer.Option(..., "--out", "-o", help="HTML file to write (one self-contained page)."),
+    curves: List[str] = typer.Option([], "--curve", help="A configuration whose learning curve is overlaid: LABEL, "
+                                     "RUN:LABEL or #N; repeatable (default with several runs: the best of each)."),
+    title: Optional[str] = typer.Option(None, "--title", help="The page's title (default: the study's name)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out file."),
+) -> None:
+    """Write one self-contained HTML report of one run, or a comparison of several.
+
+    Summary table (sortable), every figure with its caption, the resolved study,
+    provenance; with several runs first their studies side by side, one summary
+    table and chosen learning curves overlaid.  Figures are embedded: the file
+    needs no network, reads on a phone and prints to PDF.
+    """
+    from tdlab.report import report as write_report
+
+    try:
+        written = write_report(runs, out_file, force=force, curves=curves, title=title)
+    except UserError as exc:
+        _fail(str(exc))
+        return
+    out.print(f"wrote {written} ({written.stat().st_size / 1e6:.1f} MB, {len(runs)} run{'s' if len(runs) != 1 else ''})",
+              soft_wrap=True, markup=False, highlight=False)
 
 
 def main() -> None:
