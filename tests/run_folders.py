@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 
 #: Keys of run.json that say how a run went, not what it found.
-PROVENANCE_KEYS = {"executor", "seconds", "compile_seconds", "simulation_seconds", "agent_steps_per_second", "threads"}
+PROVENANCE_KEYS = {"executor", "seconds", "compile_seconds", "simulation_seconds", "agent_steps_per_second", "threads",
+                   "date", "machine", "python"}
 
 
 def assert_same_run_folder(a: Path, b: Path) -> None:

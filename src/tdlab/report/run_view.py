@@ -286,7 +286,7 @@ def executor_text(run: dict) -> str:
     if not isinstance(executor, dict):
         return str(executor)
     kind = str(executor.get("executor", "?"))
-    parts = [kind]
+    parts = ["local (one process)" if kind == "local" else kind]
     if executor.get("ray"):
         parts.append(f"Ray {executor['ray']}")
     if executor.get("address"):
