@@ -19,10 +19,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from tdlab.engine.agents import Agent
+from tdlab.engine.agents import Agent, observation_bounds
+from tdlab.engine.random import init_generator
 from tdlab.engine.python_runner import Featurizer, make_env
 from tdlab.errors import UserError
-from tdlab.experiment.config import Study
+from tdlab.experiment.config import DenseFeatures, Study
+from tdlab.features.dense import draw_dense_map
 from tdlab.experiment.study import expand
 from tdlab.learners import td
 from tdlab.results import rundir
@@ -76,7 +78,11 @@ class TrainedAgent:
 
 def load_agent(directory: str | Path, agent: int) -> TrainedAgent:
     """Agent ``agent`` of the run folder ``directory``, ready to act."""
-    results = Results.load(directory)
+    return trained_agent(Results.load(directory), agent, directory)
+
+
+def trained_agent(results: Results, agent: int, directory: str | Path = "the run") -> TrainedAgent:
+    """Agent ``agent`` of loaded ``results`` (a run folder's tables), ready to act."""
     n_agents = len(results.agents)
     if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)) or not 0 <= agent < n_agents:
         raise UserError(f"--agent: {agent} is out of range (the run has agents 0 … {n_agents - 1})")
@@ -86,9 +92,22 @@ def load_agent(directory: str | Path, agent: int) -> TrainedAgent:
     _, configurations = expand(results.config)
     configuration = configurations[int(row["config"])]
     w = results.learned[f"{agent}/w"]
+    unit_W = results.learned.get(f"{agent}/unit_W", np.zeros((0, 0)))
+    unit_b = results.learned.get(f"{agent}/unit_b", np.zeros(0))
+    study = configuration.study
+    dense = None
+    if isinstance(study.features, DenseFeatures):
+        # The scaling is not stored: draw it again from the agent's initialisation stream (deterministic),
+        # then take the family's matrix from the run folder.
+        seed_index = int(row["seed"])
+        dense = draw_dense_map(study, unit_W.shape[1], init_generator(study.seed, seed_index),
+                               lambda: observation_bounds(study))
+        if dense.W.shape != unit_W.shape:
+            raise UserError(f"{directory}: agent {agent}'s features ({unit_W.shape}) do not match its study's "
+                            f"{study.features.kind} features ({dense.W.shape})")
+        dense.W, dense.b = unit_W, unit_b
     shell = Agent(index=agent, seed_index=int(row["seed"]), configuration=configuration, n_actions=w.shape[0],
-                  obs_dim=0, w=w, rng=np.ones(4, dtype=np.uint64),
-                  unit_W=results.learned.get(f"{agent}/unit_W", np.zeros((0, 0))),
-                  unit_b=results.learned.get(f"{agent}/unit_b", np.zeros(0)))
+                  obs_dim=unit_W.shape[1] if dense is not None else 0, w=w, rng=np.ones(4, dtype=np.uint64),
+                  unit_W=unit_W, unit_b=unit_b, dense=dense)
     return TrainedAgent(index=agent, study=configuration.study, label=configuration.label, w=w,
                         _featurize=Featurizer(shell))

@@ -281,7 +281,7 @@ def export(
         grid = f" ({' × '.join(str(n) for n in policy.bins)} bins)" if policy.kind == "bins" else ""
         size = f"tabular, {policy.n_states:,} states{grid}"
     else:
-        size = f"linear, {policy.n_features:,} random {policy.activation} units"
+        size = f"linear, {policy.n_features:,} {policy.feature_summary}"
     label = f" ({policy.label})" if policy.label else ""
     out.print(f"wrote {out_file}: agent {policy.agent}{label} of {policy.study} on {policy.env_id}", soft_wrap=True,
               markup=False, highlight=False)

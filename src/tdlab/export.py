@@ -23,7 +23,8 @@ import pandas as pd
 from tdlab.agent import TrainedAgent, load_agent
 from tdlab.envs.labels import action_names, observation_labels
 from tdlab.errors import UserError
-from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
+from tdlab.experiment.config import BinsFeatures, DenseFeatures, DiscreteFeatures
+from tdlab.features import normalize
 from tdlab.results import rundir
 from tdlab import runtime
 
@@ -63,16 +64,15 @@ def policy_dict(trained: TrainedAgent) -> dict:
         observation = ["state"]
         described = {"kind": "discrete", "n_states": int(width)}
     else:
-        assert isinstance(features, RandomUnitsFeatures)
-        shell = trained._featurize.agent
-        unit_W = np.asarray(shell.unit_W, dtype=np.float64)
-        unit_b = np.asarray(shell.unit_b, dtype=np.float64)
-        if unit_W.ndim != 2 or unit_W.shape[0] != width or unit_b.shape != (width,):
-            raise UserError(f"agent {trained.index}: its random units (W {unit_W.shape}, b {unit_b.shape}) do not "
-                            f"match its {width} weights per action")
-        observation = observation_labels(study.env.id, unit_W.shape[1])
-        described = {"kind": "random_units", "activation": features.activation,
-                     "W": unit_W.tolist(), "b": unit_b.tolist()}
+        assert isinstance(features, DenseFeatures)
+        dense = trained._featurize.agent.dense
+        matrix = np.asarray(dense.W, dtype=np.float64)
+        unit_b = np.asarray(dense.b, dtype=np.float64)
+        if matrix.ndim != 2 or matrix.shape[0] != width or unit_b.shape != (width,):
+            raise UserError(f"agent {trained.index}: its features (matrix {matrix.shape}, offsets {unit_b.shape}) "
+                            f"do not match its {width} weights per action")
+        observation = observation_labels(study.env.id, matrix.shape[1])
+        described = _dense_description(features, dense, matrix, unit_b)
     data.update({
         "observation": list(observation),
         "n_actions": int(n_actions),
@@ -84,6 +84,26 @@ def policy_dict(trained: TrainedAgent) -> dict:
     else:
         data["q_table"] = w.T.tolist()  # state-major: q_table[s][a] = w[a, s]
     return data
+
+
+def _dense_description(features, dense, matrix: np.ndarray, unit_b: np.ndarray) -> dict:
+    """The ``features`` mapping of a linear policy: the family's matrix, and its scaling if it has one."""
+    if features.kind == "random_units":
+        described = {"kind": "random_units", "activation": features.activation,
+                     "W": matrix.tolist(), "b": unit_b.tolist()}
+        if dense.unit_scale != 1.0:
+            described["scale"] = float(dense.unit_scale)
+    elif features.kind == "polynomial":
+        described = {"kind": "polynomial", "exponents": matrix.tolist()}
+    elif features.kind == "fourier":
+        described = {"kind": "fourier", "coefficients": matrix.tolist()}
+    else:
+        described = {"kind": "rbf", "centres": matrix.tolist(), "widths": [float(v) for v in dense.widths]}
+    if dense.norm_kind != normalize.NONE:  # a random-units policy of Study 1 keeps the file it always had
+        described["normalize"] = {"kind": features.normalize.kind,
+                                  "shift": [float(v) for v in dense.norm_shift],
+                                  "scale": [float(v) for v in dense.norm_scale]}
+    return described
 
 
 def dumps(data: dict) -> str:

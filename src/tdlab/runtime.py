@@ -27,9 +27,10 @@ Agreement with tdlab
   same order as ``tdlab.features.bins.bin_index``, and the Q-table's floats
   round-trip exactly through JSON, so ``q_values`` and ``act`` equal tdlab's,
   also far outside the bounds (both clip before converting to an integer).
-* Linear policies (``random_units``) agree to about 1e-12, not bit for bit:
-  tdlab computes ``cos`` with its own vectorised routine (within ~2.2e-16 of
-  ``math.cos``) and sums the dot product ``x(s)ᵀ w_a`` in a re-associated
+* Linear policies (``random_units``, ``polynomial``, ``fourier``, ``rbf``) agree to
+  about 1e-12, not bit for bit: the features are computed with the same operations
+  in the same order, but tdlab computes ``cos`` with its own vectorised routine
+  (within ~2.2e-16 of ``math.cos``) and ``exp`` may differ in the last bit; it sums the dot product ``x(s)ᵀ w_a`` in a re-associated
   (vectorised) order.  ``act`` therefore equals tdlab's choice except where the
   two best actions' values are tied to within about ``1e-12 · Σ_i |w[a][i]|``.
 
@@ -70,7 +71,19 @@ every float round-trips exactly; NaN and infinities are not allowed)::
   "b": [...]}``: features ``x_i = f(b_i + Σ_j W[i][j] · s_j)`` (``W`` has one row of
   ``len(observation)`` numbers per unit, ``b`` one number per unit), and
   ``q(s, a) = Σ_i weights[a][i] · x_i``; ``weights`` has ``n_actions`` rows of one
-  number per unit.
+  number per unit; an optional ``"scale"`` multiplies every feature (scikit-learn's
+  ``RBFSampler`` factor ``sqrt(2 / units per group)``, ``rbf_sampler_scale``).
+* ``{"kind": "polynomial", "exponents": [[...], ...]}``: ``x_i = Π_j s_j ** c_ij``
+  (whole exponents ``c_ij >= 0``, one row of ``len(observation)`` per feature).
+* ``{"kind": "fourier", "coefficients": [[...], ...]}``: ``x_i = cos(π Σ_j c_ij u_j)`` with
+  ``u_j = (s_j + 1) / 2``.
+* ``{"kind": "rbf", "centres": [[...], ...], "widths": [...]}``:
+  ``x_i = exp(−Σ_j ((s_j − c_ij) / σ_j)² / 2)``, one width ``σ_j`` per dimension.
+
+Every dense kind may carry ``"normalize": {"kind": "none" | "bounds" | "standardize",
+"shift": [...], "scale": [...]}``: the observation is first scaled to
+``s_j = (o_j − shift_j) / scale_j`` (``bounds``: then clipped to [−1, 1]); without it
+(or with ``none``) the raw observation is used.  ``weights`` has one number per feature.
 
 A tabular file has ``q_table`` and no ``weights``; a linear file the reverse.
 Readers ignore other keys.  Every mistake is reported as :class:`PolicyError`
@@ -86,7 +99,9 @@ import sys
 
 FORMAT = "tdlab-policy"
 VERSION = 1
-FEATURE_KINDS = ("bins", "discrete", "random_units")
+FEATURE_KINDS = ("bins", "discrete", "random_units", "polynomial", "fourier", "rbf")
+DENSE_KINDS = ("random_units", "polynomial", "fourier", "rbf")
+NORMALIZATIONS = ("none", "bounds", "standardize")
 ACTIVATIONS = ("cos", "sigmoid", "tanh")
 
 __all__ = ["Policy", "PolicyError", "ObservationError", "FORMAT", "VERSION"]
@@ -187,6 +202,32 @@ def _exp(z: float) -> float:
         return math.inf
 
 
+def _dot(row, values, start: float) -> float:
+    """``start + Σ_j row[j] · values[j]``, summed in index order."""
+    z = start
+    for j in range(len(values)):
+        z += row[j] * values[j]
+    return z
+
+
+def _product(exponents, values) -> float:
+    """``Π_j values[j] ** exponents[j]`` by repeated products, dimension by dimension (as tdlab multiplies)."""
+    x = 1.0
+    for j in range(len(values)):
+        for _ in range(int(exponents[j])):
+            x *= values[j]
+    return x
+
+
+def _squared_distance(centre, values, widths) -> float:
+    """``Σ_j ((values[j] − centre[j]) / σ_j)²``."""
+    total = 0.0
+    for j in range(len(values)):
+        d = (values[j] - centre[j]) * (1.0 / widths[j])
+        total += d * d
+    return total
+
+
 def _cos(z: float) -> float:
     return math.cos(z)
 
@@ -239,7 +280,7 @@ class Policy:
             raise check.fail("features.kind", "must be one of {} (got {})".format(", ".join(FEATURE_KINDS),
                                                                                   _describe(kind)))
         self.kind = kind
-        self.tabular = kind != "random_units"
+        self.tabular = kind not in DENSE_KINDS
         values_key, other_key = ("q_table", "weights") if self.tabular else ("weights", "q_table")
         if other_key in data:
             raise check.fail(other_key, "a {} policy has {}, not {}".format(kind, values_key, other_key))
@@ -252,7 +293,11 @@ class Policy:
                                                 "(got {})".format(self.obs_dim))
             self.n_states = check.integer(check.get(features, "n_states", "features."), "features.n_states", 1)
         else:
-            self._init_units(check, features)
+            self._init_normalize(check, features)
+            if kind == "random_units":
+                self._init_units(check, features)
+            else:
+                self._init_family(check, features)
 
         if self.tabular:
             self._q_table = check.matrix(check.get(data, "q_table"), "q_table", self.n_states,
@@ -261,7 +306,7 @@ class Policy:
         else:
             self._weights = check.matrix(check.get(data, "weights"), "weights", self.n_actions,
                                          "n_actions is {}".format(self.n_actions),
-                                         self.n_features, "features.W has {} units".format(self.n_features))
+                                         self.n_features, self._features_text)
 
     def _init_bins(self, check: _Checker, features: dict) -> None:
         bins = check.array(check.get(features, "bins", "features."), "features.bins")
@@ -293,8 +338,54 @@ class Policy:
         self._W = check.matrix(W, "features.W", len(W), "", self.obs_dim,
                                "observation names {} dimensions".format(self.obs_dim))
         self.n_features = len(self._W)
+        self._features_text = "features.W has {} units".format(self.n_features)
         self._b = check.numbers(check.get(features, "b", "features."), "features.b", self.n_features,
-                                "features.W has {} units".format(self.n_features))
+                                self._features_text)
+        self._unit_scale = check.number(features["scale"], "features.scale") if "scale" in features else 1.0
+
+    def _init_normalize(self, check: _Checker, features: dict) -> None:
+        """``features.normalize``: ``s̃_j = (s_j − shift_j) / scale_j``, clipped to [−1, 1] for ``bounds``."""
+        self.activation = ""
+        normalize = features.get("normalize", {"kind": "none"})
+        if not isinstance(normalize, dict):
+            raise check.fail("features.normalize", "must be an object (got {})".format(_describe(normalize)))
+        kind = check.get(normalize, "kind", "features.normalize.")
+        if kind not in NORMALIZATIONS:
+            raise check.fail("features.normalize.kind", "must be one of {} (got {})".format(
+                ", ".join(NORMALIZATIONS), _describe(kind)))
+        self.normalization = kind
+        if kind == "none":
+            return
+        what = "observation names {} dimensions".format(self.obs_dim)
+        self._shift = check.numbers(check.get(normalize, "shift", "features.normalize."), "features.normalize.shift",
+                                    self.obs_dim, what)
+        self._scale = check.numbers(check.get(normalize, "scale", "features.normalize."), "features.normalize.scale",
+                                    self.obs_dim, what)
+        for j, h in enumerate(self._scale):
+            if not h > 0:
+                raise check.fail("features.normalize.scale[{}]".format(j), "must be greater than 0 (got {!r})".format(h))
+
+    def _init_family(self, check: _Checker, features: dict) -> None:
+        """The matrix of a polynomial (exponents), Fourier (coefficients) or RBF (centres, widths) policy."""
+        key = {"polynomial": "exponents", "fourier": "coefficients", "rbf": "centres"}[self.kind]
+        rows = check.get(features, key, "features.")
+        check.array(rows, "features." + key)
+        self._C = check.matrix(rows, "features." + key, len(rows), "", self.obs_dim,
+                               "observation names {} dimensions".format(self.obs_dim))
+        self.n_features = len(self._C)
+        self._features_text = "features.{} has {} rows".format(key, self.n_features)
+        if self.kind == "polynomial":
+            for i, row in enumerate(self._C):
+                for j, c in enumerate(row):
+                    if not (c >= 0 and c == int(c)):
+                        raise check.fail("features.exponents[{}][{}]".format(i, j),
+                                         "must be a whole number >= 0 (got {!r})".format(c))
+        if self.kind == "rbf":
+            self._widths = check.numbers(check.get(features, "widths", "features."), "features.widths",
+                                         self.obs_dim, "observation names {} dimensions".format(self.obs_dim))
+            for j, sigma in enumerate(self._widths):
+                if not sigma > 0:
+                    raise check.fail("features.widths[{}]".format(j), "must be greater than 0 (got {!r})".format(sigma))
 
     def _grid_text(self) -> str:
         if self.kind != "bins":
@@ -412,19 +503,44 @@ class Policy:
         """The dense features ``x(s)`` of ``observation`` (linear policies only)."""
         if self.tabular:
             raise TypeError("features: a tabular ({}) policy has no dense features".format(self.kind))
-        obs = self._values(observation)
-        activate = self._activate
-        x = []
-        for W_i, b_i in zip(self._W, self._b):
-            z = b_i  # b first, then the dimensions in index order, as tdlab sums them
-            for j in range(len(obs)):
-                z += W_i[j] * obs[j]
-            x.append(activate(z) if math.isfinite(z) else math.nan)
+        obs = self._scaled(self._values(observation))
+        if self.kind == "polynomial":
+            x = [_product(c_i, obs) for c_i in self._C]
+        elif self.kind == "fourier":
+            # cos(π c_iᵀ u), u_j = (s̃_j + 1) / 2, summed in dimension order as tdlab sums it.
+            u = [(s + 1.0) * 0.5 for s in obs]
+            x = [math.cos(math.pi * _dot(c_i, u, 0.0)) for c_i in self._C]
+        elif self.kind == "rbf":
+            x = [math.exp(-0.5 * _squared_distance(c_i, obs, self._widths)) for c_i in self._C]
+        else:
+            activate = self._activate
+            x = []
+            for W_i, b_i in zip(self._W, self._b):
+                z = _dot(W_i, obs, b_i)  # b first, then the dimensions in index order, as tdlab sums them
+                x.append(activate(z) if math.isfinite(z) else math.nan)
+            if self._unit_scale != 1.0:
+                x = [v * self._unit_scale for v in x]
         for i, value in enumerate(x):
             if not math.isfinite(value):
                 raise ObservationError("observation: too large for the features (unit {} overflows; got {})".format(
                     i, obs))
         return x
+
+    def _scaled(self, obs: list) -> list:
+        """The observation after ``features.normalize`` (the same operations as tdlab.features.normalize.apply)."""
+        if self.tabular or self.normalization == "none":
+            return obs
+        scaled = [(v - m) / h for v, m, h in zip(obs, self._shift, self._scale)]
+        if self.normalization == "bounds":
+            scaled = [min(max(v, -1.0), 1.0) for v in scaled]
+        return scaled
+
+    @property
+    def feature_summary(self) -> str:
+        """What the dense features are, e.g. ``random cos units`` or ``fourier features`` (linear policies)."""
+        if self.kind == "random_units":
+            return "random {} units".format(self.activation)
+        return "{} features".format(self.kind)
 
     def q_values(self, observation) -> list:
         """``q(s, a)`` for every action ``a`` at ``observation``, a new list of floats."""
@@ -444,7 +560,7 @@ class Policy:
 
     def __repr__(self) -> str:
         size = ("{} states".format(self.n_states) if self.tabular
-                else "{} {} units".format(self.n_features, self.activation))
+                else "{} {}".format(self.n_features, self.feature_summary))
         return "<Policy {} agent {} of {!r} on {}: {}, {} actions>".format(
             self.kind, self.agent, self.study, self.env_id, size, self.n_actions)
 

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tdlab.engine.random import STREAM_EVAL, init_generator, kernel_state
-from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures, UniformInit, VisitCountStepSize
+from tdlab.experiment.config import BinsFeatures, DenseFeatures, RandomUnitsFeatures, UniformInit, VisitCountStepSize
 from tdlab.experiment.study import Configuration
-from tdlab.features.random_units import ACTIVATION_CODE, draw_units
+from tdlab.features.dense import DenseMap, draw_dense_map
+from tdlab.features.random_units import ACTIVATION_CODE
 
 
 @dataclass
@@ -37,6 +38,8 @@ class Agent:
     eval_rng: np.ndarray = field(default_factory=lambda: np.ones(4, dtype=np.uint64))
     #: N(s, a), shaped like ``w``, for the visit-count step size (else empty).
     visits: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    #: The dense feature map's scaling, widths, output factor and per-feature step sizes (linear learners).
+    dense: DenseMap | None = None
 
     @property
     def n_episodes(self) -> int:
@@ -63,6 +66,29 @@ class Agent:
         return ACTIVATION_CODE[features.activation] if isinstance(features, RandomUnitsFeatures) else 0
 
 
+def observation_bounds(study) -> tuple[np.ndarray, np.ndarray, np.dtype]:
+    """``(low, high, dtype)`` of the study's observation space (a 1-D Box), for ``features.normalize``."""
+    import gymnasium as gym
+
+    from tdlab.engine.python_runner import make_env
+    from tdlab.errors import UserError
+
+    key = (study.env.id, repr(sorted(study.env_kwargs().items())), study.env.max_episode_steps)
+    if key not in _BOUNDS:
+        env = make_env(study)
+        try:
+            space = env.observation_space
+        finally:
+            env.close()
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise UserError(f"features.normalize: {study.env.id} has a {space} observation space, not a 1-D Box")
+        _BOUNDS[key] = (np.array(space.low, dtype=np.float64), np.array(space.high, dtype=np.float64), space.dtype)
+    return _BOUNDS[key]
+
+
+_BOUNDS: dict[tuple, tuple[np.ndarray, np.ndarray, np.dtype]] = {}
+
+
 def n_table_states(features, n_discrete: int | None) -> int:
     """Number of rows of a table for these features (bins or a Discrete space)."""
     if isinstance(features, BinsFeatures):
@@ -78,11 +104,11 @@ def make_agent(index: int, seed_index: int, configuration: Configuration, obs_di
     rng = init_generator(study.seed, seed_index)
     features = study.features
     eval_rng = kernel_state(study.seed, seed_index, STREAM_EVAL)
-    if isinstance(features, RandomUnitsFeatures):
-        unit_W, unit_b = draw_units(rng, features.scales, features.units_per_scale, obs_dim)
-        w = np.zeros((n_actions, features.n_features))
+    if isinstance(features, DenseFeatures):
+        dense = draw_dense_map(study, obs_dim, rng, lambda: observation_bounds(study))
+        w = np.zeros((n_actions, dense.n_features))
         return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
-                     unit_W, unit_b, eval_rng=eval_rng)
+                     dense.W, dense.b, eval_rng=eval_rng, dense=dense)
     shape = (n_actions, n_table_states(features, n_discrete))
     q_init = study.learner.q_init
     if isinstance(q_init, UniformInit):

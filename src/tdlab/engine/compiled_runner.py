@@ -17,7 +17,7 @@ from tdlab.engine import kernel
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.envs.compiled import CompiledEnv
 from tdlab.exploration import schedules
-from tdlab.experiment.config import BinsFeatures, RandomUnitsFeatures
+from tdlab.experiment.config import BinsFeatures, DenseFeatures
 from tdlab.learners.td import RULE_CODE
 
 #: Progress callback: (agent-episodes finished, agent-steps taken) since the last call;
@@ -45,14 +45,27 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     obs_dim = agents[0].obs_dim
 
     features = first.features
-    if isinstance(features, RandomUnitsFeatures):
-        feat_kind, learner_kind = kernel.FEATURES_RANDOM_UNITS, kernel.LINEAR
-        unit_W = _stack([a.unit_W.T for a in agents])  # (N, D, units): see random_units.compute
-        unit_b = _stack([a.unit_b for a in agents])
+    if isinstance(features, DenseFeatures):
+        feat_kind, learner_kind = agents[0].dense.code, kernel.LINEAR
+        dense = [a.dense for a in agents]
+        unit_W = _stack([d.W.T for d in dense])  # (N, D, features): see random_units.compute
+        unit_b = _stack([d.b for d in dense])
         low = high = np.zeros((n, obs_dim))
         count = np.ones((n, obs_dim), dtype=np.int64)
+        norm_kind = np.array([d.norm_kind for d in dense], dtype=np.int64)
+        norm_shift = _stack([d.norm_shift for d in dense])
+        norm_scale = _stack([d.norm_scale for d in dense])
+        widths = _stack([d.widths for d in dense])
+        unit_scale = np.array([d.unit_scale for d in dense])
+        scaled_alpha = np.array([d.alpha_scale is not None for d in dense], dtype=np.int64)
+        alpha_scale = _stack([np.ones(d.n_features) if d.alpha_scale is None else d.alpha_scale for d in dense])
     else:
         learner_kind = kernel.TABULAR
+        norm_kind = np.zeros(n, dtype=np.int64)
+        norm_shift = norm_scale = widths = np.ones((n, obs_dim))
+        unit_scale = np.ones(n)
+        scaled_alpha = np.zeros(n, dtype=np.int64)
+        alpha_scale = np.ones((n, 1))
         unit_W = np.zeros((n, obs_dim, 0))
         unit_b = np.zeros((n, 0))
         if isinstance(features, BinsFeatures):
@@ -100,9 +113,9 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     kernel.run_population(
         0, 0, n_train, n_test, every, n_eval, max_steps,
         env.kind, env_params, obs_dim,
-        feat_kind, unit_W, unit_b, activation, low, high, count,
+        feat_kind, norm_kind, norm_shift, norm_scale, unit_W, unit_b, widths, activation, unit_scale, low, high, count,
         learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
-        w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
+        w, alpha_scale, scaled_alpha, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
     )  # fmt: skip
     log.compile_seconds += time.perf_counter() - started
     if progress is not None:
@@ -115,9 +128,10 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         kernel.run_population(
             start, stop, n_train, n_test, every, n_eval, max_steps,
             env.kind, env_params, obs_dim,
-            feat_kind, unit_W, unit_b, activation, low, high, count,
+            feat_kind, norm_kind, norm_shift, norm_scale, unit_W, unit_b, widths, activation, unit_scale,
+            low, high, count,
             learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
-            w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
+            w, alpha_scale, scaled_alpha, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
         )  # fmt: skip
         if progress is not None:
             finished = np.clip(np.minimum(stop, n_total) - start, 0, None)

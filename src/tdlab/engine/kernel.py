@@ -25,7 +25,8 @@ from numba import njit, prange
 
 from tdlab.envs.compiled import MAX_STATE_DIM, env_reset, env_stats_reset, env_stats_update, env_step
 from tdlab.exploration.schedules import VISITS, epsilon_at
-from tdlab.features import bins, random_units
+from tdlab.features import bins, fourier, normalize, polynomial, random_units, rbf
+from tdlab.features.dense import FOURIER, POLYNOMIAL, RANDOM_UNITS, RBF
 from tdlab.learners.td import (
     SARSA,
     bootstrap_value,
@@ -33,15 +34,19 @@ from tdlab.learners.td import (
     epsilon_greedy,
     linear_update,
     linear_value,
+    scaled_linear_update,
     tabular_update,
     td_error,
     visit_step_size,
 )
 
 #: Feature kinds of the compiled engine.
-FEATURES_RANDOM_UNITS = 0  # dense x(s) for the linear learner
+FEATURES_RANDOM_UNITS = RANDOM_UNITS  # dense x(s) for the linear learner (features.random_units)
 FEATURES_BINS = 1  # one table index for the tabular learner
 FEATURES_DISCRETE = 2  # a Discrete observation is the table index
+FEATURES_POLYNOMIAL = POLYNOMIAL  # dense: S&B §9.5.1 (features.polynomial)
+FEATURES_FOURIER = FOURIER  # dense: S&B §9.5.2 (features.fourier)
+FEATURES_RBF = RBF  # dense: S&B §9.5.5 (features.rbf)
 
 #: Learner kinds of the compiled engine.
 LINEAR = 0
@@ -49,14 +54,33 @@ TABULAR = 1
 
 
 @njit(cache=True)
-def _featurize(feat_kind, obs, W, b, activation, low, high, count, x):
-    """Dense features into ``x`` (returns 0) or the table index of ``obs``."""
-    if feat_kind == FEATURES_RANDOM_UNITS:
-        random_units.compute(obs, W, b, activation, x)
-        return 0
+def _featurize(feat_kind, obs, norm_kind, norm_shift, norm_scale, s, W, b, widths, activation, unit_scale,
+               low, high, count, x):
+    """Dense features into ``x`` (returns 0) or the table index of ``obs``.
+
+    A dense family first scales the observation into ``s`` (``features.normalize``,
+    see :mod:`tdlab.features.normalize`) unless its scaling is ``none``; ``W`` is
+    the family's matrix transposed (observation dimensions × features).
+    """
     if feat_kind == FEATURES_DISCRETE:
         return int(obs[0])
-    return bins.bin_index(obs, low, high, count)
+    if feat_kind == FEATURES_BINS:
+        return bins.bin_index(obs, low, high, count)
+    if norm_kind != normalize.NONE:
+        normalize.apply(norm_kind, obs, norm_shift, norm_scale, s)
+    else:
+        s[:] = obs
+    if feat_kind == FEATURES_RANDOM_UNITS:
+        random_units.compute(s, W, b, activation, x)
+        if unit_scale != 1.0:
+            random_units.scale_in_place(x, unit_scale)
+    elif feat_kind == FEATURES_POLYNOMIAL:
+        polynomial.compute(s, W, x)
+    elif feat_kind == FEATURES_FOURIER:
+        fourier.compute(s, W, x)
+    else:
+        rbf.compute(s, W, widths, x)
+    return 0
 
 
 @njit(cache=True)
@@ -115,9 +139,9 @@ def engine_index(k: int, n_train: int, every: int, n_eval: int) -> int:
 def run_agent(
     ep_start, ep_stop, n_train, n_test, every, n_eval, max_steps,
     env_kind, env_params, obs_dim,
-    feat_kind, W, b, activation, low, high, count,
+    feat_kind, norm_kind, norm_shift, norm_scale, W, b, widths, activation, unit_scale, low, high, count,
     learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
-    w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out,
+    w, alpha_scale, scaled_alpha, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1.
 
@@ -125,7 +149,8 @@ def run_agent(
     (e.g. ``success``, ``max_position``; none for CartPole).  Evaluation
     episodes draw from ``eval_rng``, so training is the same with or without
     them; the test phase continues the agent's own stream.  ``visits`` counts
-    N(s, a) for the visit-count step size (a 1 × 1 dummy otherwise).
+    N(s, a) for the visit-count step size (a 1 × 1 dummy otherwise).  With
+    ``scaled_alpha`` feature i steps by ``α · alpha_scale[i]`` (Fourier's α_i = α/‖c_i‖).
     """
     n_actions = w.shape[0]
     n_dense = w.shape[1] if learner_kind == LINEAR else 1
@@ -135,6 +160,7 @@ def run_agent(
     x_next = np.zeros(n_dense)
     q = np.zeros(n_actions)
     q_next = np.zeros(n_actions)
+    s_scaled = np.zeros(obs_dim)
     n_stats = stats_out.shape[1]
     stats = np.zeros(n_stats)
     by_visits = alpha_kind == VISITS
@@ -147,7 +173,8 @@ def run_agent(
         env_reset(env_kind, env_params, state, obs, stream)
         if n_stats > 0:
             env_stats_reset(env_kind, state, stats)
-        s = _featurize(feat_kind, obs, W, b, activation, low, high, count, x)
+        s = _featurize(feat_kind, obs, norm_kind, norm_shift, norm_scale, s_scaled, W, b, widths, activation, unit_scale,
+                       low, high, count, x)
         _values(learner_kind, w, x, s, q)
         a = choose(q, epsilon, training, stream)
         G = 0.0
@@ -163,7 +190,8 @@ def run_agent(
             G_discounted += discount * reward
             discount *= gamma
             truncated = (not terminated) and t >= max_steps
-            s_next = _featurize(feat_kind, obs, W, b, activation, low, high, count, x_next)
+            s_next = _featurize(feat_kind, obs, norm_kind, norm_shift, norm_scale, s_scaled, W, b, widths, activation, unit_scale,
+                       low, high, count, x_next)
             _values(learner_kind, w, x_next, s_next, q_next)
             a_next = 0
             if training:
@@ -177,6 +205,8 @@ def run_agent(
                     alpha = visit_step_size(visits, a, s, alpha_params[0])
                 if learner_kind == TABULAR:
                     tabular_update(w, a, s, alpha, delta)
+                elif scaled_alpha:
+                    scaled_linear_update(w, a, x, alpha, delta, alpha_scale)
                 else:
                     linear_update(w, a, x, alpha, delta)
                 # Only w_a moved: refresh q(S', a) with the updated weights.
@@ -201,9 +231,9 @@ def run_agent(
 def run_population(
     ep_start, ep_stop, n_train, n_test, every, n_eval, max_steps,
     env_kind, env_params, obs_dim,
-    feat_kind, W, b, activation, low, high, count,
+    feat_kind, norm_kind, norm_shift, norm_scale, W, b, widths, activation, unit_scale, low, high, count,
     learner_kind, rule, alpha_kind, alpha_params, gamma, eps_kind, eps_params, truncation_ends,
-    w, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
+    w, alpha_scale, scaled_alpha, visits, rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
 
@@ -220,9 +250,10 @@ def run_population(
         diverged_at[i] = run_agent(
             ep_start, ep_stop, n_train[i], n_test[i], every[i], n_eval[i], max_steps[i],
             env_kind, env_params[i], obs_dim,
-            feat_kind, W[i], b[i], activation[i], low[i], high[i], count[i],
+            feat_kind, norm_kind[i], norm_shift[i], norm_scale[i], W[i], b[i], widths[i], activation[i], unit_scale[i],
+            low[i], high[i], count[i],
             learner_kind, rule[i], alpha_kind[i], alpha_params[i], gamma[i], eps_kind[i], eps_params[i],
-            truncation_ends[i] != 0, w[i], visits[i], rng[i], eval_rng[i], ret[i, :n], disc_ret[i, :n], length[i, :n], eps_out[i, :n],
+            truncation_ends[i] != 0, w[i], alpha_scale[i], scaled_alpha[i] != 0, visits[i], rng[i], eval_rng[i], ret[i, :n], disc_ret[i, :n], length[i, :n], eps_out[i, :n],
             stats_out[i, :n],
         )  # fmt: skip
 

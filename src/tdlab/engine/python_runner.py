@@ -15,13 +15,13 @@ import numpy as np
 
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
-from tdlab.engine.kernel import EVAL, TRAIN, episode_slot
+from tdlab.engine.kernel import EVAL, TRAIN, _featurize, episode_slot
 from tdlab.engine.random import STREAM_EVAL_ENV_SEED, env_seed
 from tdlab.envs.compiled import COMPILED_ENVS, env_stats_reset, env_stats_update
 from tdlab.envs.user_modules import import_env_modules
 from tdlab.exploration.schedules import VISITS, encode, epsilon_at
-from tdlab.experiment.config import BinsFeatures, DiscreteFeatures, RandomUnitsFeatures
-from tdlab.features import bins, random_units
+from tdlab.experiment.config import BinsFeatures, DiscreteFeatures
+from tdlab.features import bins
 from tdlab.features.discrete import discrete_index
 from tdlab.learners import td
 
@@ -59,7 +59,7 @@ class Featurizer:
     def __init__(self, agent: Agent, observation_space: gym.Space | None = None):
         self.features = agent.study.features
         self.agent = agent
-        self.unit_WT = np.ascontiguousarray(agent.unit_W.T)
+        self.unit_WT = np.ascontiguousarray((agent.dense.W if agent.dense is not None else agent.unit_W).T)
         self.discrete = None
         if isinstance(self.features, DiscreteFeatures):
             if observation_space is None:
@@ -73,9 +73,13 @@ class Featurizer:
         if self.discrete is not None:
             return self.discrete(obs)
         obs = np.asarray(obs, dtype=np.float64).reshape(-1)
-        if isinstance(f, RandomUnitsFeatures):
-            random_units.compute(obs, self.unit_WT, self.agent.unit_b, self.agent.activation_code, x)
-            return 0
+        dense = self.agent.dense
+        if dense is not None:
+            # The kernel's own dispatch (scaling, then the family), so both engines compute the same x(s).
+            s = np.zeros(obs.shape[0])
+            return _featurize(dense.code, obs, dense.norm_kind, dense.norm_shift, dense.norm_scale, s, self.unit_WT,
+                              np.ascontiguousarray(dense.b), dense.widths, self.agent.activation_code,
+                              dense.unit_scale, s, s, np.ones(obs.shape[0], dtype=np.int64), x)
         assert isinstance(f, BinsFeatures)
         return bins.bin_index(obs, np.asarray(f.low, float), np.asarray(f.high, float), np.asarray(f.bins, np.int64))
 
@@ -167,7 +171,10 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
                         return
                     if by_visits:
                         alpha = td.visit_step_size(agent.visits, a, s, alpha_params[0])
-                    if linear:
+                    if linear and agent.dense.alpha_scale is not None:
+                        td.scaled_linear_update(w, a, x, alpha, delta, agent.dense.alpha_scale)
+                        q_next[a] = td.linear_value(w, a, x_next)
+                    elif linear:
                         td.linear_update(w, a, x, alpha, delta)
                         q_next[a] = td.linear_value(w, a, x_next)
                     else:

@@ -7,7 +7,7 @@ A study has these top-level keys (they are the user interface; keep the names):
 | name           | the study's name                                                 |
 | description    | one line shown by ``tdlab presets``                              |
 | env            | ``id`` (a Gymnasium id), ``max_episode_steps``, env keyword args  |
-| features       | ``kind`` (random_units, bins, discrete) and its settings         |
+| features       | ``kind`` (random_units, polynomial, fourier, rbf, bins, discrete) and its settings |
 | learner        | ``kind`` (linear, tabular), ``rule``, ``alpha``, ``gamma``, ``q_init`` |
 | exploration    | ``epsilon``: a number or a schedule                               |
 | episodes       | training episodes per agent                                      |
@@ -131,17 +131,124 @@ class EnvSpec(BaseModel):
         return dict(self.model_extra or {})
 
 
+class Normalization(Strict):
+    """How an observation is scaled before a dense feature map (``features.normalize``).
+
+    * ``none``: the raw observation (the random units' default: Study 1 as it was);
+    * ``bounds``: ``s̃_j = (s_j − m_j) / h_j`` with ``m_j``, ``h_j`` the centre and half-width of
+      ``[low_j, high_j]``, clipped to [−1, 1]; the bounds are the observation space's unless
+      ``low``/``high`` are given (the default of ``polynomial``, ``fourier`` and ``rbf``);
+    * ``standardize``: ``s̃_j = (s_j − μ_j) / σ_j`` with the mean and standard deviation of
+      ``samples`` draws of the observation space (uniform over ``[low, high]``), made from the
+      agent's own initialisation stream: scikit-learn's ``StandardScaler`` fitted on
+      ``observation_space.sample()``.
+    """
+
+    kind: Literal["none", "bounds", "standardize"]
+    low: list[Annotated[float, Field(allow_inf_nan=False)]] | None = None
+    high: list[Annotated[float, Field(allow_inf_nan=False)]] | None = None
+    samples: Annotated[int, Field(ge=2)] = 10_000
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_name(cls, data):
+        return {"kind": data} if isinstance(data, str) else data
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if (self.low is None) != (self.high is None):
+            raise ValueError("low and high: give both (one entry per observation dimension) or neither")
+        if self.low is not None:
+            if self.kind == "none":
+                raise ValueError("low and high: kind none does not scale the observation; use bounds or standardize")
+            if len(self.low) != len(self.high):
+                raise ValueError(f"low and high need the same length (got {len(self.low)} and {len(self.high)})")
+            for j, (lo, hi) in enumerate(zip(self.low, self.high)):
+                if not lo < hi:
+                    raise ValueError(f"dimension {j}: need low < high (got low={lo}, high={hi})")
+        if "samples" in self.model_fields_set and self.kind != "standardize":
+            raise ValueError(f"samples: only kind standardize draws samples (got kind {self.kind})")
+        return self
+
+
+NO_NORMALIZATION = Normalization(kind="none")
+BOUNDS_NORMALIZATION = Normalization(kind="bounds")
+
+
 class RandomUnitsFeatures(Strict):
-    """Groups of random units ``f(W_k s + b_k)``, ``W_k ~ sqrt(2 scale_k) N(0,1)``."""
+    """Groups of random units ``f(W_k s + b_k)``, ``W_k ~ sqrt(2 scale_k) N(0,1)``.
+
+    ``rbf_sampler_scale: true`` multiplies every unit by ``sqrt(2 / units_per_scale)``: with cos
+    units each group is then exactly scikit-learn's ``RBFSampler(gamma=scale_k, n_components=U)``.
+    """
 
     kind: Literal["random_units"]
     scales: list[Annotated[float, Field(gt=0.0, allow_inf_nan=False)]] = [5.0, 2.0, 1.0, 0.5]
     units_per_scale: Annotated[int, Field(ge=1)] = 100
     activation: Literal[ACTIVATIONS] = "cos"  # type: ignore[valid-type]
+    rbf_sampler_scale: bool = False
+    normalize: Normalization = NO_NORMALIZATION
 
     @property
     def n_features(self) -> int:
         return len(self.scales) * self.units_per_scale
+
+
+class PolynomialFeatures(Strict):
+    """S&B §9.5.1: ``x_i(s) = Π_j s̃_j^{c_ij}`` for every ``c_i ∈ {0, …, n}^k``: ``(n+1)^k`` features."""
+
+    kind: Literal["polynomial"]
+    order: Annotated[int, Field(ge=1, le=10)] = 2
+    normalize: Normalization = BOUNDS_NORMALIZATION
+
+
+class FourierFeatures(Strict):
+    """S&B §9.5.2 (Konidaris, Osentoski & Thomas 2011): ``x_i(s) = cos(π c_iᵀ u)``, ``u = (s̃ + 1) / 2 ∈ [0, 1]^k``.
+
+    ``coupling: full`` takes every ``c_i ∈ {0, …, n}^k`` (``(n+1)^k`` features);
+    ``independent`` only those with at most one non-zero entry (``1 + k·n``).
+    ``step_sizes: inverse_norm`` gives feature i the step size ``α_i = α / ‖c_i‖`` (``α_0 = α``).
+    """
+
+    kind: Literal["fourier"]
+    order: Annotated[int, Field(ge=1, le=20)] = 3
+    coupling: Literal["full", "independent"] = "full"
+    step_sizes: Literal["equal", "inverse_norm"] = "equal"
+    normalize: Normalization = BOUNDS_NORMALIZATION
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        if self.normalize.kind != "bounds":
+            raise ValueError(f"normalize: the Fourier basis is defined on [0, 1]^k, so it needs normalize: bounds "
+                             f"(got {self.normalize.kind})")
+        return self
+
+
+class RBFFeatures(Strict):
+    """S&B §9.5.5: ``x_i(s) = exp(−Σ_j (s̃_j − c_ij)² / (2 σ_j²))``, centres ``c_i`` on a grid over [−1, 1]^k.
+
+    ``centres`` gives the number of centres per dimension (one number: the same for every
+    dimension); ``width`` the σ_j in normalised units (default: the grid's spacing ``2 / (n_j − 1)``).
+    """
+
+    kind: Literal["rbf"]
+    centres: Union[Annotated[int, Field(ge=1, le=1000)], list[Annotated[int, Field(ge=1, le=1000)]]] = 10
+    width: Union[Annotated[float, Field(gt=0.0, allow_inf_nan=False)],
+                 list[Annotated[float, Field(gt=0.0, allow_inf_nan=False)]], None] = None
+    normalize: Normalization = BOUNDS_NORMALIZATION
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        if self.normalize.kind != "bounds":
+            raise ValueError(f"normalize: the centres lie on a grid over [−1, 1]^k, so rbf needs normalize: bounds "
+                             f"(got {self.normalize.kind})")
+        if isinstance(self.centres, list) and isinstance(self.width, list) and len(self.centres) != len(self.width):
+            raise ValueError(f"width: needs one entry per entry of centres ({len(self.centres)}), got {len(self.width)}")
+        return self
+
+
+#: The feature maps of the linear learner: dense vectors x(s).
+DENSE_FEATURE_KINDS = ("random_units", "polynomial", "fourier", "rbf")
 
 
 class BinsFeatures(Strict):
@@ -180,7 +287,10 @@ class DiscreteFeatures(Strict):
     kind: Literal["discrete"]
 
 
-Features = Annotated[Union[RandomUnitsFeatures, BinsFeatures, DiscreteFeatures], Field(discriminator="kind")]
+DenseFeatures = (RandomUnitsFeatures, PolynomialFeatures, FourierFeatures, RBFFeatures)
+
+Features = Annotated[Union[RandomUnitsFeatures, PolynomialFeatures, FourierFeatures, RBFFeatures, BinsFeatures,
+                           DiscreteFeatures], Field(discriminator="kind")]
 
 
 class UniformInit(Strict):
@@ -345,10 +455,11 @@ class Study(Strict):
     @model_validator(mode="after")
     def _learner_matches_features(self):
         kind = self.features.kind
-        if self.learner.kind == "linear" and kind != "random_units":
-            raise ValueError(f"learner.kind: linear needs dense features (features.kind random_units), got {kind!r}")
-        if self.learner.kind == "tabular" and kind == "random_units":
-            raise ValueError("learner.kind: tabular needs a table index (features.kind bins or discrete), got 'random_units'")
+        dense = ", ".join(DENSE_FEATURE_KINDS)
+        if self.learner.kind == "linear" and kind not in DENSE_FEATURE_KINDS:
+            raise ValueError(f"learner.kind: linear needs dense features (features.kind {dense}), got {kind!r}")
+        if self.learner.kind == "tabular" and kind in DENSE_FEATURE_KINDS:
+            raise ValueError(f"learner.kind: tabular needs a table index (features.kind bins or discrete), got {kind!r}")
         if self.learner.kind == "linear" and isinstance(self.learner.alpha, VisitCountStepSize):
             raise ValueError("learner.alpha: the visit-count step size counts table entries N(s, a), so it needs "
                              "learner.kind: tabular")

@@ -5,7 +5,9 @@
 and unit i of group k is ``f(W_k[i] · s + b_k[i])``.  With ``f = cos`` one group is
 scikit-learn's ``RBFSampler(gamma=γ_k)`` without its constant factor
 ``sqrt(2 / U)``: the factor is left out so that the SGD step size ``α`` has the
-same meaning as in the study (‖x‖² ≈ G·U/2 for cos units).
+same meaning as in the study (‖x‖² ≈ G·U/2 for cos units).  The option
+``rbf_sampler_scale`` puts it back (:func:`rbf_sampler_factor`), so a study
+written against scikit-learn's ``RBFSampler`` runs with its own learning rate.
 """
 
 from __future__ import annotations
@@ -26,6 +28,18 @@ def draw_units(rng: np.random.Generator, scales, units_per_scale: int, obs_dim: 
         weights.append(np.sqrt(2.0 * scale) * rng.standard_normal((units_per_scale, obs_dim)))
         offsets.append(rng.uniform(0.0, 2.0 * np.pi, size=units_per_scale))
     return np.concatenate(weights), np.concatenate(offsets)
+
+
+def rbf_sampler_factor(units_per_scale: int) -> float:
+    """``sqrt(2) / sqrt(U)``, the factor of ``RBFSampler.transform``, computed as scikit-learn does."""
+    return float(np.sqrt(2.0) / np.sqrt(units_per_scale))
+
+
+@njit(cache=True)
+def scale_in_place(x, factor):
+    """``x ← factor · x`` (the ``rbf_sampler_scale`` option)."""
+    for i in range(x.shape[0]):
+        x[i] *= factor
 
 
 @njit(cache=True)

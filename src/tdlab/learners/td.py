@@ -64,6 +64,17 @@ def linear_update(w, action, x, alpha, delta):
 
 
 @njit(cache=True)
+def scaled_linear_update(w, action, x, alpha, delta, alpha_scale):
+    """Semi-gradient step with a step size per feature: ``w[action, i] += α_i δ x_i``, ``α_i = α · alpha_scale[i]``.
+
+    Konidaris et al.'s Fourier basis scales ``α_i = α / ‖c_i‖`` so high frequencies move less.
+    """
+    step = alpha * delta
+    for i in range(x.shape[0]):
+        w[action, i] += step * alpha_scale[i] * x[i]
+
+
+@njit(cache=True)
 def tabular_q(w, state_index, q):
     """Write ``q[a] = Q(s, a)``; the table is stored action-major as ``w[a, s]``."""
     for a in range(w.shape[0]):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from tdlab.plots.learning_curves import plot_final_returns, plot_learning_curves
+from tdlab.plots.mountain_car_linear import plot_mountain_car_linear
 from tdlab.plots.q_maps import plot_q_maps
 from tdlab.plots.success import plot_cumulative_successes, plot_test_success
 from tdlab.plots.value_heatmaps import plot_value_heatmaps
@@ -36,6 +37,7 @@ def plot_results(results, folder: str | Path) -> list[Path]:
                                                folder / "cumulative_successes.png", title))
         if "test_success_rate_mean" in results.summary.columns:
             files.append(plot_test_success(results.summary, folder / "test_success_rate.png", title))
+    files += plot_mountain_car_linear(results, configurations, folder, title)
     if results.snapshots:
         files += plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}))
         files += plot_q_maps(results, configurations, folder)
