@@ -61,6 +61,8 @@ class Featurizer:
         self.agent = agent
         self.unit_WT = np.ascontiguousarray((agent.dense.W if agent.dense is not None else agent.unit_W).T)
         self.discrete = None
+        self._b = np.ascontiguousarray(agent.dense.b) if agent.dense is not None else None
+        self._scratch = self._count = None  # the scaled observation's buffer (dense features)
         if isinstance(self.features, DiscreteFeatures):
             if observation_space is None:
                 env = make_env(agent.study)
@@ -76,10 +78,13 @@ class Featurizer:
         dense = self.agent.dense
         if dense is not None:
             # The kernel's own dispatch (scaling, then the family), so both engines compute the same x(s).
-            s = np.zeros(obs.shape[0])
+            if self._scratch is None or self._scratch.shape[0] != obs.shape[0]:
+                self._scratch = np.zeros(obs.shape[0])
+                self._count = np.ones(obs.shape[0], dtype=np.int64)
+            s = self._scratch
             return _featurize(dense.code, obs, dense.norm_kind, dense.norm_shift, dense.norm_scale, s, self.unit_WT,
-                              np.ascontiguousarray(dense.b), dense.widths, self.agent.activation_code,
-                              dense.unit_scale, s, s, np.ones(obs.shape[0], dtype=np.int64), x)
+                              self._b, dense.widths, self.agent.activation_code, dense.unit_scale, s, s,
+                              self._count, x)
         assert isinstance(f, BinsFeatures)
         return bins.bin_index(obs, np.asarray(f.low, float), np.asarray(f.high, float), np.asarray(f.bins, np.int64))
 
