@@ -12,6 +12,8 @@ from tdlab.agent import load_agent
 from tdlab.export import export_policy
 from tdlab.runtime import Policy, PolicyError
 
+from test_export_runtime import INTERPRETERS
+
 STUDY = {
     "name": "families", "env": {"id": "MountainCar-v0", "max_episode_steps": 400},
     "features": {"kind": "fourier", "order": 3},
@@ -97,16 +99,24 @@ def test_the_file_names_its_scaling_and_a_bad_one_is_refused(families_run, tmp_p
         Policy.from_dict(poly)
 
 
-def test_the_runtime_alone_reads_a_fourier_policy_without_numpy(families_run, tmp_path):
-    path = tmp_path / "fourier.json"
-    policy = export_policy(families_run, 0, path)
-    runtime = tmp_path / "runtime.py"
+@pytest.mark.parametrize("python", INTERPRETERS, ids=["this-python", "python3.8"][:len(INTERPRETERS)])
+def test_the_runtime_alone_acts_like_tdlab_for_every_family_without_numpy(python, families_run, tmp_path):
     import tdlab.runtime as module
 
-    runtime.write_text(open(module.__file__).read())
-    script = ("import sys; sys.path.insert(0, '.'); sys.modules['numpy'] = None; import runtime; "
-              f"p = runtime.Policy.load({str(path)!r}); print(p.act([-0.5, 0.01]), 'numpy' in sys.modules and "
-              "sys.modules['numpy'] is not None)")
-    done = subprocess.run([sys.executable, "-I", "-c", script], cwd=tmp_path, capture_output=True, text=True,
-                          check=True)
-    assert done.stdout.split() == [str(policy.act([-0.5, 0.01])), "False"]
+    (tmp_path / "runtime.py").write_text(open(module.__file__).read())
+    observations = [[-0.5, 0.01], [-1.1, -0.06], [0.45, 0.03], [0.2, -0.07]]
+    expected = []
+    for agent in range(len(KINDS)):
+        export_policy(families_run, agent, tmp_path / f"p{agent}.json")
+        trained = load_agent(families_run, agent)
+        expected.append([trained.act(np.array(obs)) for obs in observations])
+    code = ("import sys; sys.path.insert(0, '.'); import runtime\n"
+            f"print([[runtime.Policy.load('p{{}}.json'.format(k)).act(o) for o in {observations!r}] "
+            f"for k in range({len(KINDS)})])\n"
+            "print(sorted(m for m in ('numpy', 'tdlab', 'numba') if m in sys.modules))\n")
+    done = subprocess.run([python, "-I", "-S", "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0] == repr(expected)
+    assert lines[1] == "[]"
