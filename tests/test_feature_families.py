@@ -277,3 +277,27 @@ def test_fourier_features_learn_mountain_car():
                              learner={"kind": "linear", "alpha": 0.02, "gamma": 1.0})
     lengths = tdlab.run(raw).episodes.groupby("agent")["length"]
     assert (lengths.apply(lambda v: v.iloc[-10:].mean()) < 400).all()  # the goal in well under the cap
+
+
+def test_the_families_do_not_depend_on_threads_or_companions():
+    import numba
+    import pandas as pd
+
+    raw = mountain_car_study({"kind": "rbf", "centres": 5}, seeds=3, episodes=3, cases=[
+        {"label": "rbf"},
+        {"label": "fourier", "features": {"kind": "fourier", "order": 2, "step_sizes": "inverse_norm"}},
+        {"label": "units", "features": {"kind": "random_units", "units_per_scale": 10, "rbf_sampler_scale": True,
+                                        "normalize": {"kind": "standardize", "samples": 300}}},
+    ])
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = tdlab.run(raw)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = tdlab.run(raw)
+    finally:
+        numba.set_num_threads(threads)
+    pd.testing.assert_frame_equal(one.episodes, many.episodes)
+    alone = tdlab.run({**raw, "cases": [], "features": raw["cases"][2]["features"]})
+    for seed in range(3):
+        assert np.array_equal(alone.learned[f"{seed}/w"], one.learned[f"{6 + seed}/w"])
