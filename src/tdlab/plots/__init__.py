@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Callable
 
 from tdlab.plots.learning_curves import plot_final_returns, plot_learning_curves
+from tdlab.plots.mountain_car_linear import plot_mountain_car_linear
 from tdlab.plots.q_maps import plot_q_maps
 from tdlab.plots.style import NoData
 from tdlab.plots.success import plot_cumulative_successes, plot_test_success
@@ -79,6 +80,7 @@ def plot_results(results, folder: str | Path) -> Figures:
             figures.skipped["test_success_rate.png"] = "the study has no test episodes (test_episodes: 0)"
         else:
             figures.skipped["test_success_rate.png"] = "no agent reached the test phase (every seed diverged)"
+    figures.draw("steps_per_episode.png", lambda: plot_mountain_car_linear(results, configurations, folder, title))
     if results.snapshots:
         figures.extend(plot_value_heatmaps(results, configurations, folder, hints.get("value_heatmap", {}),
                                            figures.skipped))
