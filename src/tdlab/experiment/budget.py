@@ -40,7 +40,7 @@ from typing import Any, Sequence
 
 from tdlab.errors import UserError
 from tdlab.excerpt import excerpt
-from tdlab.experiment.config import VisitCountStepSize
+from tdlab.experiment.config import DENSE_FEATURE_KINDS, VisitCountStepSize
 from tdlab.reading import size_text
 
 FLOAT = 8  # bytes of a float64 / int64
@@ -180,6 +180,16 @@ class Budget:
                             f"or set {STEPS_VARIABLE}=N")
 
 
+def dense_feature_count(features, obs_dim: int) -> int:
+    """Features per action of a polynomial, Fourier or RBF map over ``obs_dim`` dimensions."""
+    if features.kind == "rbf":
+        centres = features.centres if isinstance(features.centres, list) else [features.centres] * obs_dim
+        return math.prod(centres)
+    if features.kind == "fourier" and features.coupling == "independent":
+        return 1 + obs_dim * features.order
+    return (features.order + 1) ** obs_dim
+
+
 def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
     """The :class:`Budget` of a run: ``configurations`` with their ``spaces`` (one per configuration).
 
@@ -203,6 +213,10 @@ def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
         if features.kind == "random_units":
             n_features = len(features.scales) * features.units_per_scale
             per_agent_units = n_features * (space.obs_dim + 1)
+            linear = True
+        elif features.kind in DENSE_FEATURE_KINDS:
+            n_features = dense_feature_count(features, space.obs_dim)
+            per_agent_units = n_features * (space.obs_dim + 2)  # the family's matrix, step sizes, scaling
             linear = True
         else:
             n_features = math.prod(features.bins) if features.kind == "bins" else (space.n_discrete or 1)

@@ -115,6 +115,16 @@ def _q_values(facts: RunFacts, _label: str | None) -> str:
             "the last panel maps the greedy action.")
 
 
+def _steps_per_episode(facts: RunFacts, _label: str | None) -> str:
+    return ("Steps of each training episode (unsmoothed) on a log axis, the mean over the "
+            f"{_seeds(facts)} per configuration; {BAND}. Dotted: the step cap (S&B Figure 10.2's axes).")
+
+
+def _cost_to_go(facts: RunFacts, _label: str | None) -> str:
+    return ("The cost-to-go −max_a q(s, a) after training, one surface per configuration over a 40 × 40 grid of "
+            f"(position, velocity), averaged over the {_seeds(facts)} (S&B Figure 10.1).")
+
+
 def _alt(what: str) -> Callable[[RunFacts, str | None], str]:
     def alt(facts: RunFacts, label: str | None) -> str:
         about = f" for configuration {label}" if label else ""
@@ -136,6 +146,11 @@ FIGURES: tuple[FigureKind, ...] = (
                _cumulative, _alt("Line chart of arrivals at the target counted over training episodes")),
     FigureKind("test_success_rate.png", "Greedy test success rate", "with `success` and test episodes",
                _test_success, _alt("Dot chart of the greedy test-phase success rate per configuration")),
+    FigureKind("steps_per_episode.png", "Steps per episode", "linear learners on a mountain car",
+               _steps_per_episode, _alt("Line chart of the steps per training episode on a log axis with 95% "
+                                        "confidence bands")),
+    FigureKind("cost_to_go.png", "Cost-to-go after training", "linear learners on a mountain car", _cost_to_go,
+               _alt("3-D surfaces of the cost-to-go over position and velocity")),
     FigureKind("value_heatmaps_*.png", "Value heatmaps", "binned tabular studies with `snapshots`",
                _value_heatmaps, _alt("Heatmaps of the state value V(s) at each snapshot moment")),
     FigureKind("q_values_*.png", "Q-values per action", "2-D binned tabular studies with `snapshots`", _q_values,
