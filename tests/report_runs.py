@@ -16,6 +16,9 @@ RUNS = {
     # max position, Q-value maps (2-D binned with snapshots), a grid
     "mountaincar": ("mountaincar", {"seeds": 2, "episodes": 12, "test_episodes": 2,
                                     "set": {"env.max_episode_steps": 200}}),
+    # steps per episode and cost-to-go (linear learners on a mountain car)
+    "mountaincar-linear": ("mountaincar-linear", {"seeds": 2, "episodes": 3, "test_episodes": 1,
+                                                  "set": {"env.max_episode_steps": 100}}),
     # success figures
     "robot": ("robot-collision-avoidance", {"seeds": 2, "episodes": 20, "test_episodes": 3,
                                             "set": {"env.max_episode_steps": 100}}),

@@ -54,7 +54,8 @@ class Page(HTMLParser):
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> dict[str, Path]:
     base = tmp_path_factory.getbasetemp()
-    return {name: run_folder(base, name) for name in ("cartpole", "cartpole-fast", "mountaincar", "robot")}
+    return {name: run_folder(base, name) for name in ("cartpole", "cartpole-fast", "mountaincar", "robot",
+                                                      "mountaincar-linear")}
 
 
 def test_one_run_embeds_every_figure_with_its_caption_and_loads_nothing(runs, tmp_path):
