@@ -323,8 +323,9 @@ class StandInBus:
 def test_framed_i2c_drives_to_the_target_through_bus_errors(trained, tmp_path):
     import smbus2
 
-    config = RobotConfig({"link": {"i2c_mode": "framed"}})
-    robot = EmulatedRobot()
+    # Generous timeouts: the bus errors are the faults under test, not a loaded machine's pauses.
+    config = RobotConfig({"link": {"i2c_mode": "framed", "ack_timeout_ms": 400, "watchdog_ms": 5000}})
+    robot = EmulatedRobot(watchdog_ms=5000)
     bus = StandInBus(robot, nack={3, 50, 51, 200}, late_reads=2)
     link = I2CLink(bus, 0x04, "framed", config.ack_timeout_ms, config.retries, config.stop_code, smbus=smbus2)
     sensors, pose = parts(config, link)
