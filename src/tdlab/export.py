@@ -13,8 +13,6 @@ round-trip exactly.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,7 @@ from tdlab.errors import UserError
 from tdlab.experiment.config import BinsFeatures, DenseFeatures, DiscreteFeatures
 from tdlab.features import normalize
 from tdlab.results import rundir
-from tdlab import runtime
+from tdlab import out_files, runtime
 
 SUFFIX = ".json"
 
@@ -123,35 +121,12 @@ def dumps(data: dict) -> str:
 
 def check_out_file(out_path: str | Path, force: bool = False) -> Path:
     """Refuse an ``--out`` that is not a ``.json`` file name, or that exists (unless ``force``)."""
-    path = Path(out_path)
-    if path.suffix.lower() != SUFFIX:
-        raise UserError(f"--out {path}: a policy file needs the extension {SUFFIX} (got {path.suffix or 'none'!r})")
-    if path.is_dir():
-        raise UserError(f"--out {path}: is a folder; give a file name ending in {SUFFIX}")
-    if path.exists() and not force:
-        raise UserError(f"--out {path}: the file exists; choose another name or pass --force to replace it")
-    if path.parent.exists() and not path.parent.is_dir():
-        raise UserError(f"--out {path}: {path.parent} is not a folder")
-    return path
+    return out_files.check_out_file(out_path, (SUFFIX,), "a policy file", force)
 
 
 def write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to a hidden temporary file beside ``path``, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="ascii") as file:
-            file.write(text)
-            file.flush()
-            os.fsync(file.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; the policy gets the usual permissions
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
+    """Write the (ASCII) policy text whole or not at all (see :func:`tdlab.out_files.write_atomically`)."""
+    out_files.write_atomically(path, text, encoding="ascii")
 
 
 def export_policy(run_dir: str | Path, agent: int, out_path: str | Path, force: bool = False) -> runtime.Policy:

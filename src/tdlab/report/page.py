@@ -13,15 +13,13 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import os
-import tempfile
 from importlib import resources
 from pathlib import Path
 
 import jinja2
 from markupsafe import Markup
 
-from tdlab.errors import UserError
+from tdlab import out_files
 
 
 def _asset(name: str) -> str:
@@ -58,31 +56,9 @@ def render(context: dict) -> str:
 
 def check_out_file(path: Path, force: bool) -> Path:
     """Refuse an --out that is not an .html file name, is a folder, or exists (without ``force``)."""
-    if path.suffix.lower() not in (".html", ".htm"):
-        raise UserError(f"--out {path}: the report is an HTML file; give a name ending in .html")
-    if path.is_dir():
-        raise UserError(f"--out {path}: is a folder; give a file name ending in .html")
-    if path.exists() and not force:
-        raise UserError(f"--out {path}: the file exists; choose another name or pass --force to replace it")
-    if path.parent.exists() and not path.parent.is_dir():
-        raise UserError(f"--out {path}: {path.parent} is not a folder")
-    return path
+    return out_files.check_out_file(path, (".html", ".htm"), "the report is an HTML file and", force)
 
 
 def write_atomically(path: Path, html: str) -> Path:
-    """Write ``html`` to a temporary file beside ``path`` and rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(html)
-            stream.flush()
-            os.fsync(stream.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)   # mkstemp makes it private; the report gets the usual permissions
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return path
+    """Write ``html`` whole or not at all (see :func:`tdlab.out_files.write_atomically`)."""
+    return out_files.write_atomically(path, html)
