@@ -9,7 +9,6 @@ fixed random state, so the same data always gives the same interval.
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 CONFIDENCE = 0.95
 N_RESAMPLES = 2000
@@ -22,6 +21,8 @@ def iqm(values) -> float:
     values = values[np.isfinite(values)]
     if values.size == 0:
         return float("nan")
+    from scipy import stats  # imported when needed: scipy.stats costs half a second of every start-up
+
     return float(stats.trim_mean(values, 0.25))
 
 
@@ -37,6 +38,8 @@ def bootstrap_ci(samples: np.ndarray, confidence: float = CONFIDENCE, n_resample
     if samples.shape[0] < 2:
         return mean.copy(), mean.copy()
     spread = np.ptp(samples, axis=0)
+    from scipy import stats
+
     result = stats.bootstrap(
         (samples,), np.mean, axis=0, confidence_level=confidence, n_resamples=n_resamples,
         method="percentile", vectorized=True, rng=np.random.default_rng(BOOTSTRAP_SEED),
