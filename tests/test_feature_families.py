@@ -8,7 +8,6 @@ import pytest
 
 import tdlab
 from tdlab.engine.agents import make_agent
-from tdlab.engine.kernel import _featurize
 from tdlab.engine.python_runner import Featurizer
 from tdlab.engine.random import init_generator
 from tdlab.errors import UserError

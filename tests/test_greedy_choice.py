@@ -6,7 +6,6 @@ episodes), so any place that broke ties another way would choose differently.
 """
 
 import numpy as np
-import pandas as pd
 import pytest
 
 import tdlab

@@ -19,6 +19,7 @@ from __future__ import annotations
 import importlib
 import os
 import time
+from abc import ABC, abstractmethod
 
 from . import frames
 
@@ -45,7 +46,15 @@ def _first_seq() -> int:
     return int.from_bytes(os.urandom(2), "big")
 
 
-class FramedLink:
+def _close_quietly(resource) -> None:
+    """Close a port or bus on the way out; a link already broken must not hide why the drive ended."""
+    try:
+        resource.close()
+    except Exception:  # noqa: BLE001
+        pass
+
+
+class FramedLink(ABC):
     """Request/answer exchanges of frames with retries; subclasses move the bytes."""
 
     name = "framed"
@@ -58,13 +67,13 @@ class FramedLink:
         self.counters = {"sent": 0, "retries": 0, "rejected": 0, "unanswered": 0, "stale_answers": 0,
                          "bus_errors": 0}
 
-    # subclasses: send one body, and collect answer bodies until the deadline
+    @abstractmethod
     def _send(self, body: bytes) -> None:
-        raise NotImplementedError
+        """Send one frame body over the link (serial: COBS-framed; I2C: one write transaction)."""
 
+    @abstractmethod
     def _answers(self, deadline: float):
         """Checked frames that arrive before ``deadline`` (refused ones are counted, not returned)."""
-        raise NotImplementedError
 
     def _exchange(self, frame_type: int, payload: bytes, answer_type: int) -> frames.Frame:
         seq = self.seq
@@ -169,10 +178,7 @@ class SerialLink(FramedLink):
         return dict(self._reader.reasons)
 
     def close(self) -> None:
-        try:
-            self._port.close()
-        except Exception:  # noqa: BLE001
-            pass
+        _close_quietly(self._port)
 
 
 class I2CLink(FramedLink):
@@ -250,10 +256,7 @@ class I2CLink(FramedLink):
             time.sleep(0.001)
 
     def close(self) -> None:
-        try:
-            self._bus.close()
-        except Exception:  # noqa: BLE001
-            pass
+        _close_quietly(self._bus)
 
 
 class SimLink(FramedLink):

@@ -44,11 +44,7 @@ class Agent:
     @property
     def n_episodes(self) -> int:
         """Engine episodes: training, evaluation and test."""
-        from tdlab.engine.kernel import n_episodes
-
-        study = self.study
-        every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
-        return n_episodes(study.episodes, every, n_eval, study.test_episodes)
+        return self.study.engine_episodes
 
     def take_snapshots(self, episode: int, w: np.ndarray | None = None) -> None:
         """Store ``w`` (default: the agent's own) under every snapshot label due at ``episode``."""

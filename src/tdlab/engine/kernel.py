@@ -125,11 +125,6 @@ def episode_slot(e, n_train, every, n_eval):
     return TEST, n_train
 
 
-def n_episodes(n_train: int, every: int, n_eval: int, n_test: int) -> int:
-    """Engine episodes of an agent: training, evaluation (``n_eval`` after every ``every``) and test."""
-    return n_train + (n_eval * (n_train // every) if every > 0 else 0) + n_test
-
-
 def engine_index(k: int, n_train: int, every: int, n_eval: int) -> int:
     """The engine episode of training episode ``k`` (``k = n_train``: the first episode after training)."""
     return k + (n_eval * (min(k, n_train) // every) if every > 0 else 0)

@@ -124,7 +124,7 @@ def run_agent_python(agent: Agent, log: EpisodeLog, row: int, progress: Progress
     alpha_kind, alpha_params = encode(study.learner.alpha, study.episodes)
     by_visits = alpha_kind == VISITS
     eps_kind, eps_params = encode(study.exploration.epsilon, study.episodes)
-    every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
+    every, n_eval = study.evaluation_schedule
     w, rng = agent.w, agent.rng
     n_dense = w.shape[1] if linear else 1
     x, x_next = np.zeros(n_dense), np.zeros(n_dense)

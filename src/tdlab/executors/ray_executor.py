@@ -25,7 +25,6 @@ import dataclasses
 import logging
 import socket
 import sys
-import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 

@@ -224,9 +224,7 @@ def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
             tabular = True
         w = space.n_actions * n_features
         w_held = w * (2 if isinstance(study.learner.alpha, VisitCountStepSize) else 1)  # and N(s, a)
-        every = study.evaluation.every if study.evaluation else 0
-        episodes = study.episodes + study.test_episodes + (
-            study.evaluation.episodes * (study.episodes // every) if every else 0)
+        episodes = study.engine_episodes
         agents += n
         tables += n * w_held
         units += n * per_agent_units

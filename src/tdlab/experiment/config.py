@@ -202,6 +202,12 @@ class PolynomialFeatures(Strict):
     normalize: Normalization = BOUNDS_NORMALIZATION
 
 
+def _require_bounds(normalize, why: str) -> None:
+    """A feature family defined on a bounded box refuses any other observation scaling."""
+    if normalize.kind != "bounds":
+        raise ValueError(f"normalize: {why} needs normalize: bounds (got {normalize.kind})")
+
+
 class FourierFeatures(Strict):
     """S&B §9.5.2 (Konidaris, Osentoski & Thomas 2011): ``x_i(s) = cos(π c_iᵀ u)``, ``u = (s̃ + 1) / 2 ∈ [0, 1]^k``.
 
@@ -218,9 +224,7 @@ class FourierFeatures(Strict):
 
     @model_validator(mode="after")
     def _bounded(self):
-        if self.normalize.kind != "bounds":
-            raise ValueError(f"normalize: the Fourier basis is defined on [0, 1]^k, so it needs normalize: bounds "
-                             f"(got {self.normalize.kind})")
+        _require_bounds(self.normalize, "the Fourier basis is defined on [0, 1]^k, so it")
         return self
 
 
@@ -239,9 +243,7 @@ class RBFFeatures(Strict):
 
     @model_validator(mode="after")
     def _bounded(self):
-        if self.normalize.kind != "bounds":
-            raise ValueError(f"normalize: the centres lie on a grid over [−1, 1]^k, so rbf needs normalize: bounds "
-                             f"(got {self.normalize.kind})")
+        _require_bounds(self.normalize, "the centres lie on a grid over [−1, 1]^k, so rbf")
         if isinstance(self.centres, list) and isinstance(self.width, list) and len(self.centres) != len(self.width):
             raise ValueError(f"width: needs one entry per entry of centres ({len(self.centres)}), got {len(self.width)}")
         return self
@@ -376,6 +378,17 @@ class Study(Strict):
     snapshots: Annotated[list[Union[Annotated[int, Field(ge=0)], Literal["half", "end"]]],
                          Field(max_length=10_000)] = []  # each moment stores every agent's table
     plots: PlotHints = PlotHints()
+
+    @property
+    def evaluation_schedule(self) -> tuple[int, int]:
+        """``(every, episodes)`` of the evaluation during training; ``(0, 0)`` without it."""
+        return (self.evaluation.every, self.evaluation.episodes) if self.evaluation else (0, 0)
+
+    @property
+    def engine_episodes(self) -> int:
+        """Every episode an agent runs: training, evaluation rounds (``episodes`` after every ``every``), test."""
+        every, n_eval = self.evaluation_schedule
+        return self.episodes + (n_eval * (self.episodes // every) if every else 0) + self.test_episodes
 
     def env_kwargs(self) -> dict[str, Any]:
         """The environment's keyword arguments, with the discount of potential-based shaping filled in.

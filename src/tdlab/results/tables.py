@@ -80,24 +80,17 @@ PHASES = ["train", "eval", "test"]
 def episode_layout(study) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per engine episode of an agent: its phase (0 train, 1 eval, 2 test), its ``episode`` number within
     that phase, and the training episodes done before it."""
-    from tdlab.engine.kernel import TEST, episode_slot
+    from tdlab.engine.kernel import EVAL, TEST, TRAIN, episode_slot
 
-    every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
-    slots = [episode_slot(e, study.episodes, every, n_eval) for e in range(_n_episodes(study))]
+    every, n_eval = study.evaluation_schedule
+    slots = [episode_slot(e, study.episodes, every, n_eval) for e in range(study.engine_episodes)]
     phase = np.array([p for p, _ in slots], dtype=np.int64)
     trained = np.array([k for _, k in slots], dtype=np.int64)
     number = np.zeros(phase.size, dtype=np.int64)
-    for code in (0, 1, TEST):
+    for code in (TRAIN, EVAL, TEST):
         mine = phase == code
         number[mine] = np.arange(mine.sum())
     return phase, number, trained
-
-
-def _n_episodes(study) -> int:
-    from tdlab.engine.kernel import n_episodes
-
-    every, n_eval = (study.evaluation.every, study.evaluation.episodes) if study.evaluation else (0, 0)
-    return n_episodes(study.episodes, every, n_eval, study.test_episodes)
 
 
 def episodes_table(agents: list[Agent], configurations: list[Configuration], log: EpisodeLog) -> pd.DataFrame:
