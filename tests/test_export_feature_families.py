@@ -11,7 +11,7 @@ from tdlab.agent import load_agent
 from tdlab.export import export_policy
 from tdlab.runtime import Policy, PolicyError
 
-from test_export_runtime import INTERPRETERS
+from test_export_runtime import INTERPRETERS, interpreter
 
 STUDY = {
     "name": "families", "env": {"id": "MountainCar-v0", "max_episode_steps": 400},
@@ -98,8 +98,9 @@ def test_the_file_names_its_scaling_and_a_bad_one_is_refused(families_run, tmp_p
         Policy.from_dict(poly)
 
 
-@pytest.mark.parametrize("python", INTERPRETERS, ids=["this-python", "python3.8"][:len(INTERPRETERS)])
-def test_the_runtime_alone_acts_like_tdlab_for_every_family_without_numpy(python, families_run, tmp_path):
+@pytest.mark.parametrize("which", INTERPRETERS)
+def test_the_runtime_alone_acts_like_tdlab_for_every_family_without_numpy(which, families_run, tmp_path):
+    python = interpreter(which)
     import tdlab.runtime as module
 
     (tmp_path / "runtime.py").write_text(open(module.__file__).read())

@@ -25,6 +25,7 @@ from tdlab.cli import app
 from tdlab.export import export_policy, policy_dict
 from tdlab.features.bins import bin_index
 from tdlab.runtime import ObservationError, Policy, PolicyError
+from system_packages import require
 
 runner = CliRunner()
 
@@ -248,8 +249,8 @@ def test_runtime_imports_only_the_standard_library():
     assert modules <= {"__future__", "json", "math", "operator", "re", "reprlib", "sys"}, modules  # all since 3.0
 
 
-def interpreters() -> list[str]:
-    """This Python, and an old one (3.8) if the machine has it."""
+def old_python() -> str | None:
+    """An old CPython (3.8, the device side's oldest claimed version) if the machine has one (pyenv or PATH)."""
     candidates = sorted(glob.glob(str(Path.home() / ".pyenv/versions/3.8*/bin/python"))) + [shutil.which("python3.8")]
     for candidate in filter(None, candidates):
         try:
@@ -258,15 +259,25 @@ def interpreters() -> list[str]:
         except (OSError, subprocess.SubprocessError):
             continue
         if version == "(3, 8)":  # a pyenv shim of a version that is not selected fails here
-            return [sys.executable, candidate]
-    return [sys.executable]
+            return candidate
+    return None
 
 
-INTERPRETERS = interpreters()
+#: The interpreters the standard-library runtime is run under: this one, and CPython 3.8.
+INTERPRETERS = ["this-python", "python3.8"]
 
 
-@pytest.mark.parametrize("python", INTERPRETERS, ids=["this-python", "python3.8"][:len(INTERPRETERS)])
-def test_runtime_runs_alone_without_site_packages(python, car_run, car_file, lake_run, pole_run, tmp_path):
+def interpreter(name: str) -> str:
+    """The executable of one of :data:`INTERPRETERS`; a missing 3.8 skips (fails under TDLAB_REQUIRE_ALL=1)."""
+    if name == "this-python":
+        return sys.executable
+    return require(old_python(), "CPython 3.8 (the device side's oldest claimed Python)",
+                   "pyenv install 3.8, or a python3.8 on PATH")
+
+
+@pytest.mark.parametrize("which", INTERPRETERS)
+def test_runtime_runs_alone_without_site_packages(which, car_run, car_file, lake_run, pole_run, tmp_path):
+    python = interpreter(which)
     shutil.copy(RUNTIME, tmp_path / "runtime.py")
     shutil.copy(car_file, tmp_path / "car.json")
     export_policy(lake_run, 0, tmp_path / "lake.json")

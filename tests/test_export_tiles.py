@@ -18,7 +18,7 @@ from tdlab.export import export_policy
 from tdlab.features import tiles as T
 from tdlab.runtime import Policy, PolicyError
 
-from test_export_runtime import INTERPRETERS
+from test_export_runtime import INTERPRETERS, interpreter
 
 STUDY = {
     "name": "tiles-car", "env": {"id": "MountainCar-v0", "max_episode_steps": 1000},
@@ -109,8 +109,9 @@ def test_the_runtimes_hash_is_cpythons_and_the_compiled_one(values):
     assert runtime.tuple_hash(tuple(values)) == hash(tuple(values)) == T.tuple_hash(np.array(values, dtype=np.int64))
 
 
-@pytest.mark.parametrize("python", INTERPRETERS, ids=["this-python", "python3.8"][:len(INTERPRETERS)])
-def test_the_runtime_alone_acts_like_tdlab(python, tiles_run, tmp_path):
+@pytest.mark.parametrize("which", INTERPRETERS)
+def test_the_runtime_alone_acts_like_tdlab(which, tiles_run, tmp_path):
+    python = interpreter(which)
     import tdlab.runtime as module
 
     directory, _ = tiles_run

@@ -11,6 +11,7 @@ import pytest
 
 from tdlab.device import frames
 from tdlab.emulator.firmware import RobotCore, Sensors
+from system_packages import require
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware" / "tdlab_robot"
@@ -35,8 +36,7 @@ class FrameTool:
 
 @pytest.fixture(scope="module")
 def tool(tmp_path_factory):
-    compiler = shutil.which("cc")
-    assert compiler, "the test suite needs the system C compiler (cc)"
+    compiler = require(shutil.which("cc"), "the system C compiler cc", "apt-get install -y gcc")
     binary = tmp_path_factory.mktemp("firmware") / "frame_tool"
     # -Werror and -pedantic: the headers must be clean C99, as avr-gcc will see them.
     subprocess.run([compiler, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-I", str(FIRMWARE),

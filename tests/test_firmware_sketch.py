@@ -15,14 +15,14 @@ from pathlib import Path
 import pytest
 
 from tdlab.device import frames
+from system_packages import require
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def sketch_binary(tmp_path_factory):
-    compiler = shutil.which("c++")
-    assert compiler, "the test suite needs the system C++ compiler (c++)"
+    compiler = require(shutil.which("c++"), "the system C++ compiler c++", "apt-get install -y g++")
     binary = tmp_path_factory.mktemp("sketch") / "sketch_host"
     subprocess.run([compiler, "-std=c++11", "-Wall", "-Wextra", "-Werror", "-I", str(ROOT / "firmware/host/stubs"),
                     "-I", str(ROOT / "firmware/tdlab_robot"), str(ROOT / "firmware/host/sketch_host.cpp"), "-o",

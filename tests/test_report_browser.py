@@ -2,8 +2,9 @@
 
 Chromium is Debian's (``apt-get install chromium``; ``.ci/run`` installs it),
 driven by Playwright without a browser download of its own.  Without it these
-tests fail, saying so: CI has it, so a missing browser is a broken machine, not
-a reason to skip.  ``TDLAB_CHROMIUM`` names another Chromium executable.
+tests skip, naming the package; under ``TDLAB_REQUIRE_ALL=1`` (CI) they fail
+instead (see ``system_packages.py``).  ``TDLAB_CHROMIUM`` names another
+Chromium executable.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import pytest
 
 import tdlab
 from report_runs import hostile_study, run_folder
+from system_packages import require
 
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -35,10 +37,8 @@ window.addEventListener("error", e => window.__errors.push(String(e.message)));
 
 def chromium_executable() -> str:
     path = os.environ.get("TDLAB_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
-    if not path:
-        pytest.fail("Chromium not found: the report's browser tests need Debian's chromium package "
-                    "(apt-get update && apt-get install -y chromium; .ci/run installs it), or TDLAB_CHROMIUM=PATH")
-    return path
+    return require(path, "Debian's chromium (a headless browser for the report's tests)",
+                   "apt-get update && apt-get install -y chromium, or TDLAB_CHROMIUM=PATH")
 
 
 @pytest.fixture(scope="module")
