@@ -5,9 +5,13 @@ run's recorded episodes in the order they finished, cut into slices of
 consecutive agents.  Each slice is read alone, each of its agents' rows
 sorted by episode and made into the table's rows as before records
 streamed (:func:`tdlab.results.tables.agent_frame`), and appended to the file
-as row groups of a ``pyarrow.parquet.ParquetWriter``.  The file is the one
-``DataFrame.to_parquet`` wrote before (same columns, types, values and row
-order: agent by agent, episode by episode); memory holds one slice.
+as row groups of a ``pyarrow.parquet.ParquetWriter``.  The file's schema is
+fixed before the first row from every configuration of the study
+(:mod:`tdlab.results.episodes_schema`), never inferred from a slice: a slice
+whose configurations all leave a key column empty holds nulls of the
+column's type.  The file reads back as the one ``DataFrame.to_parquet`` wrote
+from the whole table (same columns, values, row order — agent by agent,
+episode by episode — and pandas types); memory holds one slice.
 
 Reading (:class:`EpisodesFile`): the figures and :class:`~tdlab.results.results.Results`
 ask for the columns and rows they need (``read(columns=…, filters=…)``), so
@@ -16,7 +20,6 @@ no caller loads every row unless it asks for the whole table.
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 from typing import Iterator, Sequence
 
@@ -28,6 +31,7 @@ import pyarrow.parquet as pq
 from tdlab.engine.agents import Agent
 from tdlab.engine.records import EpisodeLog
 from tdlab.experiment.study import Configuration
+from tdlab.results.episodes_schema import episodes_schema, frame_table, with_pandas_metadata
 from tdlab.results.tables import _key_columns, agent_frame, episode_layout, ordered
 
 
@@ -78,32 +82,33 @@ class EpisodeRows:
         return ordered(pd.concat(parts, ignore_index=True))
 
     def _prototype(self) -> pd.DataFrame:
-        """A table with one agent's rows per configuration: the column types of the whole table."""
-        empty = {name: np.zeros(0, dtype=np.int64 if name in ("row", "e", "length") else np.float64)
-                 for name in ("row", "e", "return", "discounted_return", "length", "epsilon", *self.stat_names)}
+        """A table with one row per configuration (its first agent's first episode): the columns of the whole table."""
+        one = {name: np.zeros(1, dtype=np.int64 if name in ("row", "e", "length") else np.float64)
+               for name in ("row", "e", "return", "discounted_return", "length", "epsilon", *self.stat_names)}
         seen: dict[int, pd.DataFrame] = {}
         for agent in self.agents:
             if agent.configuration.index not in seen:
-                seen[agent.configuration.index] = self._frame(agent, empty)
+                seen[agent.configuration.index] = self._frame(agent, one)
         return ordered(pd.concat(list(seen.values()), ignore_index=True))
 
-    def write(self, path: str | Path) -> int:
-        """Write ``episodes.parquet`` (one or more row groups per slice); returns the number of rows."""
-        parts = self.frames()
-        first = next(parts, None)
-        if first is None:
-            first = self._prototype()
-        second = next(parts, None)
-        if second is None:  # one slice: the table is written as a whole, as DataFrame.to_parquet does
-            first.to_parquet(path, index=False)
-            return len(first)
+    def schema(self) -> pa.Schema:
+        """The file's schema, fixed from every configuration before a row is written (:mod:`~tdlab.results.episodes_schema`).
+
+        Every row group has it, whichever configurations its slice holds.
+        """
+        schema = episodes_schema(self.configurations, self.stat_names, self.with_eval, self.columns, self.with_case)
         prototype = self._prototype()
-        schema = pa.Schema.from_pandas(prototype, preserve_index=False)
+        if list(prototype.columns) != schema.names:
+            raise AssertionError(f"episodes columns {list(prototype.columns)} differ from the schema's {schema.names}")
+        return with_pandas_metadata(schema, prototype)
+
+    def write(self, path: str | Path) -> int:
+        """Write ``episodes.parquet``: one or more row groups per slice, all of :meth:`schema`; returns the rows."""
+        schema = self.schema()
         rows = 0
         with pq.ParquetWriter(path, schema) as writer:
-            for frame in itertools.chain((first, second), parts):  # one slice's frame at a time
-                frame = frame.astype(prototype.dtypes.to_dict())
-                writer.write_table(pa.Table.from_pandas(frame, schema=schema, preserve_index=False))
+            for frame in self.frames():  # one slice's frame at a time
+                writer.write_table(frame_table(frame, schema))
                 rows += len(frame)
         return rows
 
