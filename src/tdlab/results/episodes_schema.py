@@ -27,6 +27,8 @@ nulls as float64 with NaN, a bool column with nulls as object, text as
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import pandas as pd
 import pyarrow as pa
@@ -40,16 +42,27 @@ FIXED_FIELDS = [("agent", pa.int64()), ("config", pa.int64()), ("seed", pa.int64
 PHASE_TYPE = pa.dictionary(pa.int8(), pa.string())
 
 
+def _kind(value) -> str:
+    """``bool``, ``int``, ``float`` or ``text``: what a key's value stores as (NumPy scalars as their Python kind)."""
+    if isinstance(value, (bool, np.bool_)):
+        return "bool"
+    if isinstance(value, numbers.Integral):
+        return "int"
+    if isinstance(value, numbers.Real):
+        return "float"
+    return "text"
+
+
 def value_type(values) -> pa.DataType:
     """The Arrow type of a key column from its values in every configuration (None: the key is unset there)."""
-    kinds = {type(v) for v in values if v is not None}
+    kinds = {_kind(v) for v in values if v is not None}
     if not kinds:
         return pa.null()
-    if kinds == {bool}:
+    if kinds == {"bool"}:
         return pa.bool_()
-    if kinds == {int}:
+    if kinds == {"int"}:
         return pa.int64()
-    if kinds <= {int, float}:
+    if kinds <= {"int", "float"}:
         return pa.float64()
     return pa.string()
 
@@ -77,10 +90,13 @@ def column_array(values: pd.Series, kind: pa.DataType) -> pa.Array:
         return pa.nulls(len(values))
     if pa.types.is_dictionary(kind):
         return pa.array(values, type=kind)
-    if pa.types.is_string(kind) and values.dtype == object:  # text mixed with other values: as text
-        values = pd.Series([v if v is None or isinstance(v, str) or v is np.nan else str(v) for v in values],
-                           dtype=object)
-    return pa.array(values, type=kind, from_pandas=True)
+    try:
+        return pa.array(values, type=kind, from_pandas=True)
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        if not pa.types.is_string(kind):
+            raise
+    # A text column whose values are not all text (a date from YAML, text mixed with numbers): as text.
+    return pa.array([None if pd.isna(v) else str(v) for v in values], type=kind)
 
 
 def frame_table(frame: pd.DataFrame, schema: pa.Schema) -> pa.Table:
