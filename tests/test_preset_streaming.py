@@ -18,9 +18,8 @@ import pyarrow.parquet as pq
 import pytest
 
 import tdlab
-from tdlab.api import prepare
 from tdlab.engine import spill as spill_module
-from tdlab.experiment.study import preset_descriptions
+from tdlab.experiment.study import apply_overrides, expand, preset_descriptions, read_study
 from tdlab.results.tables import column_values
 
 #: Tiny runs: one seed (two for a preset of one configuration), three training and one test episode.
@@ -31,10 +30,14 @@ FIXED_DTYPES = {"agent": np.int64, "config": np.int64, "seed": np.int64, "episod
                 "discounted_return": np.float64, "length": np.int64, "epsilon": np.float64}
 
 
+def configurations_of(preset: str, overrides: dict) -> list:
+    """The preset's configurations with these overrides (expanded only: no environment is built)."""
+    return expand(apply_overrides(read_study(preset), overrides, []))[1]
+
+
 def small_set(preset: str) -> dict:
     overrides = {**SMALL, **EXTRA.get(preset, {})}
-    one_each = len(prepare(preset, set={**overrides, "seeds": 1}).configurations)
-    return {**overrides, "seeds": 1 if one_each > 1 else 2}
+    return {**overrides, "seeds": 1 if len(configurations_of(preset, overrides)) > 1 else 2}
 
 
 @pytest.mark.parametrize("preset", sorted(preset_descriptions()))
@@ -57,7 +60,7 @@ def test_each_preset_streams_its_episodes_in_several_row_groups_and_reads_them_b
     for name, dtype in FIXED_DTYPES.items():
         assert got[name].dtype == dtype, name
     assert isinstance(got["phase"].dtype, pd.CategoricalDtype)
-    configurations = prepare(preset, set=overrides).configurations
+    configurations = configurations_of(preset, overrides)
     for key, values in column_values(configurations).items():
         unset = got["config"].map(lambda c: values[c] is None).to_numpy(dtype=bool)
         assert np.array_equal(got[key].isna().to_numpy(), unset), key  # nulls exactly where a key is unset
