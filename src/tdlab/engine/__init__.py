@@ -104,6 +104,7 @@ def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
     """
     if engine not in ENGINES:
         raise UserError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
+    import_env_modules(study.env)  # for every id, also one with a kernel: the study says to run them
     on_kernel = uses_compiled(study, engine)
     spec = COMPILED_ENVS.get(study.env.id)
     if on_kernel:

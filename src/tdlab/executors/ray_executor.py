@@ -22,6 +22,7 @@ machine (all its CPUs) and shuts it down at the end; with ``auto`` or
 from __future__ import annotations
 
 import logging
+import os
 import socket
 import sys
 from contextlib import contextmanager
@@ -57,6 +58,15 @@ def check_reachable(address: str, seconds: float = 5.0) -> None:
     except OSError as exc:
         raise UserError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start one with "
                         "`ray start --head`, or give its address") from None
+
+
+def driver_path() -> tuple[str, ...]:
+    """The folder the command runs in, then the driver's ``sys.path``: where a worker looks for ``env.import``."""
+    try:
+        here = [os.getcwd()]
+    except OSError:
+        here = []
+    return tuple(here + [os.path.abspath(p) if p else p for p in sys.path])
 
 
 @contextmanager
@@ -182,7 +192,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
             rows = shard.rows
             shard_log = log_rows(log, rows)
             payload = ShardInput(shard.number, [agents[k] for k in rows], [compiled[k] for k in rows], shard_log,
-                                 next_episode[rows].copy(), tdlab.__version__, source, tuple(sys.path))
+                                 next_episode[rows].copy(), tdlab.__version__, source, driver_path())
             pending[task.remote(payload, board)] = shard
         shown: dict[int, tuple[int, int]] = {}
 
