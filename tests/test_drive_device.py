@@ -520,3 +520,47 @@ def test_the_drive_waits_for_a_booting_robot_then_gives_up_with_a_link_failure()
     with pytest.raises(LinkError, match="config.link.startup_ms"):
         never.wait_ready(300)
     assert 0.3 <= time.monotonic() - started < 3
+
+
+# ----------------------------------------------------------------------------- a step slower than its period
+
+
+class SlowPolicy:
+    """A policy that takes ``seconds`` to decide on the steps in ``slow`` (every step when None)."""
+
+    def __init__(self, policy, seconds, slow=None):
+        self.policy, self.seconds, self.slow, self.calls = policy, seconds, slow, 0
+        self.action_names, self.tabular = policy.action_names, policy.tabular
+
+    def act(self, obs):
+        self.calls += 1
+        if self.slow is None or self.calls in self.slow:
+            time.sleep(self.seconds)
+        return self.policy.act(obs)
+
+    def state_index(self, obs):
+        return self.policy.state_index(obs)
+
+
+def test_steps_that_overrun_their_period_are_faults_and_end_the_drive(trained, tmp_path):
+    config = RobotConfig()
+    link = RecordingSim(config)
+    sensors, pose = parts(config, link)
+    log = tmp_path / "steps.jsonl"
+    result = drive(SlowPolicy(trained["policy"], 0.06), link, sensors, pose, config, rate=50, log=StepLog(str(log)))
+    assert (result.name, result.status) == ("overruns", device_drive.EXIT_STATUS["overruns"]) == ("overruns", 8)
+    steps = [json.loads(line) for line in log.read_text().splitlines()[:-1]]
+    assert all(s["overrun_ms"] > 20 for s in steps)
+    assert [s["code"] for s in steps if "event" not in s] == [config.hold_code] * (config.max_faults - 1)
+    assert result.summary["fault_kinds"] == {"overrun": config.max_faults}
+    assert link.codes == [config.hold_code] * (config.max_faults - 1) + [config.stop_code]
+
+
+def test_one_overrun_holds_one_step_and_the_drive_goes_on(trained, tmp_path):
+    config = RobotConfig()
+    link = RecordingSim(config)
+    sensors, pose = parts(config, link)
+    result = drive(SlowPolicy(trained["policy"], 0.06, slow={2}), link, sensors, pose, config, rate=50, steps=5)
+    assert result.name == "steps" and result.summary["faults"] == 1
+    assert result.summary["fault_kinds"] == {"overrun": 1}
+    assert link.codes[1] == config.hold_code and link.codes[2] != config.hold_code

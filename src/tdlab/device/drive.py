@@ -14,7 +14,13 @@ One step, every ``1 / rate`` seconds:
    ``max_faults`` faulty steps in a row end the drive;
 4. otherwise ``[rays…, distance, angle]`` → the policy's greedy action
    (argmax, ties to the lowest index) → its command byte, sent with a
-   time-to-live; dead reckoning applies the motion once the robot acknowledged;
+   time-to-live; dead reckoning applies the motion once the robot acknowledged.
+   A step that overran its period (``1 / rate``) between the readings'
+   arrival and its decision (a slow policy) would act on readings that are
+   stale by then: it is a fault like a stale reading (the hold code instead of
+   the action, ``"overrun_ms"`` in its log line, counted toward
+   ``max_faults``; repeated overruns end the drive, *overruns*).  The time the
+   readings take to arrive is the readings' own age check;
 5. one JSON line in the step log.
 
 Every way out (the target, a collision, ``--steps``, a link failure, repeated
@@ -23,8 +29,8 @@ ends; the firmware's watchdog stops the robot if the computer itself dies.
 
 Exit status (:data:`EXIT_STATUS`): 0 target reached, 1 internal error, 2 bad
 input, 3 collision (a whisker closed), 4 ``--steps`` used up, 5 link failure,
-6 repeated sensor faults, 7 pose lost (repeated pose faults), 130 SIGINT,
-143 SIGTERM.
+6 repeated sensor faults, 7 pose lost (repeated pose faults), 8 repeated
+overruns (steps slower than their period), 130 SIGINT, 143 SIGTERM.
 """
 
 from __future__ import annotations
@@ -43,10 +49,10 @@ from .pose import DeadReckoning, ExternalPose, PoseError, arrived, observation
 from .sensors import GpioSensors, LinkSensors
 from .steplog import StepLog
 
-TARGET, ERROR, BAD_INPUT, COLLISION, STEPS, LINK, SENSORS, POSE = 0, 1, 2, 3, 4, 5, 6, 7
+TARGET, ERROR, BAD_INPUT, COLLISION, STEPS, LINK, SENSORS, POSE, OVERRUNS = 0, 1, 2, 3, 4, 5, 6, 7, 8
 SIGINT_STATUS, SIGTERM_STATUS = 128 + signal.SIGINT, 128 + signal.SIGTERM
 EXIT_STATUS = {"target": TARGET, "error": ERROR, "bad-input": BAD_INPUT, "collision": COLLISION,
-               "steps": STEPS, "link-failure": LINK, "sensor-faults": SENSORS, "pose-lost": POSE,
+               "steps": STEPS, "link-failure": LINK, "sensor-faults": SENSORS, "pose-lost": POSE, "overruns": OVERRUNS,
                "sigint": SIGINT_STATUS, "sigterm": SIGTERM_STATUS}
 DEFAULT_STEPS = 1000
 
@@ -126,22 +132,33 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
                 log.write(dict(record, event="target"))
                 break
             sensed = sensors.read()
-            last_answer = time.monotonic()
+            last_answer = read_at = time.monotonic()
             record.update(raw=sensed.raw, faults=sensed.faults, whiskers=sensed.whiskers)
             if sensed.contact:
                 outcome = Outcome("collision", "a whisker closed ({})".format(sensed.whiskers))
                 log.write(dict(record, event="collision"))
                 break
             faults += [("sensor", "ray {}: {}".format(i + 1, f)) for i, f in enumerate(sensed.faults) if f]
+            decided = None
+            if not faults:
+                obs = observation(sensed.rays, where, config.target_point)
+                action = policy.act(obs)
+                spent = time.monotonic() - read_at
+                if spent > period:  # the readings are stale by now: do not act on them
+                    record["overrun_ms"] = round(spent * 1000.0, 3)
+                    faults.append(("overrun", "deciding took {:.1f} ms, more than the period of {:.1f} ms".format(
+                        spent * 1000.0, period * 1000.0)))
+                else:
+                    decided = obs, action
             if faults:
                 faulty_steps += 1
                 consecutive += 1
                 for kind, text in faults:
-                    key = text.split(": ", 1)[-1].split(" (")[0] if kind == "sensor" else "pose"
+                    key = text.split(": ", 1)[-1].split(" (")[0] if kind == "sensor" else kind
                     fault_counts[key] = fault_counts.get(key, 0) + 1
                 last_fault_kind = faults[-1][0]
                 if consecutive >= config.max_faults:
-                    name = "pose-lost" if last_fault_kind == "pose" else "sensor-faults"
+                    name = {"pose": "pose-lost", "overrun": "overruns"}.get(last_fault_kind, "sensor-faults")
                     outcome = Outcome(name, "{} faulty steps in a row; last: {}".format(
                         consecutive, "; ".join(t for _, t in faults)))
                     log.write(dict(record, event=name))
@@ -154,8 +171,7 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
                               latency_ms=round((last_answer - sent) * 1000.0, 3))
             else:
                 consecutive = 0
-                obs = observation(sensed.rays, where, config.target_point)
-                action = policy.act(obs)
+                obs, action = decided
                 name = names[action]
                 code = config.codes[name]
                 sent = time.monotonic()
@@ -217,7 +233,7 @@ def build_parser(prog: str = "runtime.py drive") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=prog, description="Drive a robot with an exported tdlab policy (fail-safe; see docs/robot-hardware.md).",
         epilog="exit status: 0 target reached, 1 internal error, 2 bad input, 3 collision, 4 --steps used up, "
-               "5 link failure, 6 repeated sensor faults, 7 pose lost, 130 SIGINT, 143 SIGTERM")
+               "5 link failure, 6 repeated sensor faults, 7 pose lost, 8 repeated overruns, 130 SIGINT, 143 SIGTERM")
     parser.add_argument("policy", help="a policy file written by `tdlab export`")
     parser.add_argument("--robot", required=True,
                         help="sim (the tdlab arena, in this process), serial:PORT[@BAUD] (default 115200), or "

@@ -61,6 +61,9 @@ class CompiledEnv:
     obs_dim_of: Callable[[dict], int] | None = None
     #: For an action count that depends on the keyword arguments (maximization bias: B's actions).
     n_actions_of: Callable[[dict], int] | None = None
+    #: Elementary operations of one environment step that the keyword arguments control (the robot's
+    #: ray samples), for the run's work estimate; None: a small constant.
+    step_cost_of: Callable[[dict], int] | None = None
 
     @property
     def functions(self):
@@ -72,6 +75,10 @@ class CompiledEnv:
 
     def action_count(self, kwargs: dict) -> int:
         return self.n_actions_of(kwargs) if self.n_actions_of else self.n_actions
+
+    def step_cost(self, kwargs: dict) -> int:
+        """Operations of one step of the environment (at least 1; see ``step_cost_of``)."""
+        return max(1, self.step_cost_of(kwargs)) if self.step_cost_of else 1
 
     def params(self, env_id: str, kwargs: dict) -> np.ndarray:
         """The kernel's parameter vector; unknown keyword arguments are refused."""
@@ -126,7 +133,7 @@ COMPILED_ENVS: dict[str, CompiledEnv] = {
         make_params=robot.make_params,
         kwargs=("map", "rays", "ray_range", "ray_step", "speed", "turn", "reward_move", "reward_target",
                 "reward_wall", "start_region"),
-        stats=robot.STATS, obs_dim_of=robot.obs_dim_of,
+        stats=robot.STATS, obs_dim_of=robot.obs_dim_of, step_cost_of=robot.samples_per_step,
     ),
     "CliffWalking-v1": CompiledEnv(
         kind=CLIFF_WALKING, module="tdlab.envs.cliff_walking", obs_dim=cliff_walking.OBS_DIM, n_actions=cliff_walking.N_ACTIONS,

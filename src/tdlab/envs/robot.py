@@ -44,6 +44,9 @@ N_ACTIONS = 3
 ACTION_NAMES = ("forward", "left", "right")
 MAX_RAYS = 8
 MAX_WALLS = 32
+#: Most samples along one ray (``ray_range / ray_step``): every step marches every ray, so a tiny
+#: ``ray_step`` makes one step take hours (``1e-9`` over 300 px: 3·10¹¹ samples per ray).
+MAX_RAY_SAMPLES = 100_000
 THESIS_RAYS = (-60.0, 0.0, 60.0)
 STATS = ("success",)
 
@@ -81,6 +84,10 @@ def make_params(map=None, rays=THESIS_RAYS, ray_range=300.0, ray_step=4.0, speed
     ray_range, ray_step = _finite(ray_range, "ray_range"), _finite(ray_step, "ray_step")
     if ray_range <= 0 or ray_step <= 0 or ray_step > ray_range:
         raise UserError(f"env.ray_step: needs 0 < ray_step ≤ ray_range (got ray_step={ray_step}, ray_range={ray_range})")
+    if ray_range / ray_step > MAX_RAY_SAMPLES:
+        raise UserError(f"env.ray_step: ray_range / ray_step = {ray_range / ray_step:.3g} samples per ray, more than "
+                        f"{MAX_RAY_SAMPLES:,} (got ray_step={ray_step:g}, ray_range={ray_range:g}); every step marches "
+                        "every ray, so make ray_step larger")
     speed, turn = _finite(speed, "speed"), _finite(turn, "turn")
     if speed <= 0:
         raise UserError(f"env.speed: must be > 0 (got {speed})")
@@ -132,6 +139,13 @@ def _check_free_share(params: np.ndarray) -> None:
     if free < MIN_FREE_SHARE:
         raise UserError(f"env.start_region: the car fits (clear of walls and outside the target) in {free:.1%} of "
                         f"the region; it needs at least {MIN_FREE_SHARE:.0%}")
+
+
+def samples_per_step(kwargs: dict) -> int:
+    """Ray samples of one step (rays × ``ray_range / ray_step``), for the run's work estimate."""
+    rays = kwargs.get("rays", THESIS_RAYS)
+    ray_range, ray_step = float(kwargs.get("ray_range", 300.0)), float(kwargs.get("ray_step", 4.0))
+    return len(rays) * int(ray_range / ray_step + 1e-9)
 
 
 def obs_dim_of(kwargs: dict) -> int:

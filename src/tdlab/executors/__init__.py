@@ -64,6 +64,10 @@ class ExecutorOptions:
             raise UserError(f"--checkpoint-every: must be 0 or more seconds (got {self.checkpoint_every})")
         if self.kind == "ray":
             require_ray()
+            if self.address is not None:  # before any agent is built: Ray itself would retry for minutes
+                from tdlab.executors.ray_address import check_reachable
+
+                check_reachable(self.address)
 
 
 def require_ray():

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import logging
 import os
-import socket
 import sys
 from contextlib import contextmanager
 from typing import Any, Iterator
@@ -34,6 +33,7 @@ from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.population import episodes_of
 from tdlab.errors import RunFailed, UserError
+from tdlab.executors.ray_address import check_reachable
 from tdlab.executors.shard_task import ShardInput, ShardOutput, run_shard
 from tdlab.executors.shards import Shard, plan_shards
 
@@ -42,22 +42,6 @@ from tdlab.executors.shards import Shard, plan_shards
 SHARDS_PER_SLOT = 4
 #: Seconds between two looks at the tasks' progress.
 POLL_SECONDS = 0.25
-
-
-def check_reachable(address: str, seconds: float = 5.0) -> None:
-    """Refuse (UserError) a ``HOST:PORT`` or ``ray://HOST:PORT`` address where nothing listens.
-
-    Ray itself would retry for minutes; ``auto`` is left to Ray, which answers at once.
-    """
-    target = address.split("://", 1)[-1]
-    host, _, port = target.rpartition(":")
-    if address == "auto" or not host or not port.isdigit():
-        return
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=seconds).close()
-    except OSError as exc:
-        raise UserError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start one with "
-                        "`ray start --head`, or give its address") from None
 
 
 def driver_path() -> tuple[str, ...]:

@@ -16,18 +16,24 @@ drawn), an upper estimate of
 - **records on disk**: the run folder's files, uncompressed (the files are
   compressed, so they are usually much smaller), plus room for the figures;
 - **agent-steps**: Σ over agents of (training + evaluation + test episodes) × the step cap,
-  the most steps the run can take.
+  the most steps the run can take;
+- **work**: Σ over agents of their agent-steps × the operations of one step
+  that the study's inputs control (:func:`step_operations`: the robot's ray
+  samples, ``rays × ray_range / ray_step``; the features computed and the
+  action values summed, which grow with feature counts, polynomial degrees,
+  Fourier orders, RBF centres and tilings; traces walked) — a run of 150
+  agent-steps can still be months of work if each step is.
 
 :meth:`Budget.check_memory`, :meth:`Budget.check_disk` and
 :meth:`Budget.check_steps` refuse, with a :class:`~tdlab.errors.UserError` that
 names the keys behind the largest cost, a run that cannot fit in this
 machine's available memory (``MemAvailable``, and a cgroup's limit if lower),
 whose records cannot fit in the output folder's free disk space, or whose
-step bound is beyond :data:`MAX_AGENT_STEPS`.  On a machine where the detected
+step bound is beyond :data:`MAX_AGENT_STEPS`, or whose work is beyond :data:`MAX_WORK`.  On a machine where the detected
 numbers are wrong (or for a run that is meant for a larger machine), the
 environment variables ``TDLAB_MEMORY_LIMIT``, ``TDLAB_DISK_LIMIT`` (a size:
 ``64GiB``, ``500GB``, ``2T``; ``none`` turns the check off) and
-``TDLAB_MAX_AGENT_STEPS`` (a number, or ``none``) replace them.
+``TDLAB_MAX_AGENT_STEPS`` and ``TDLAB_MAX_WORK`` (a number, or ``none``) replace them.
 """
 
 from __future__ import annotations
@@ -64,12 +70,16 @@ FIGURE_BYTES = 512 * 1024
 MAX_CONFIGURATIONS = 10_000
 #: The most agent-steps a run may be bounded by: 10¹⁵ is months at 10⁸ agent-steps per second.
 MAX_AGENT_STEPS = 10**15
+#: The most operations a run may be bounded by (agent-steps × the operations of one step):
+#: 10¹⁶ is months at 10⁹ operations per second.
+MAX_WORK = 10**16
 #: Share of the available memory a run may plan to use (the rest: the interpreter, figures, the OS).
 MEMORY_SHARE = 0.85
 
 MEMORY_VARIABLE = "TDLAB_MEMORY_LIMIT"
 DISK_VARIABLE = "TDLAB_DISK_LIMIT"
 STEPS_VARIABLE = "TDLAB_MAX_AGENT_STEPS"
+WORK_VARIABLE = "TDLAB_MAX_WORK"
 
 
 # ------------------------------------------------------------------ the design's size
@@ -119,6 +129,10 @@ class Budget:
     disk: list[Part] = field(default_factory=list)
     agent_steps: int = 0
     steps_keys: str = ""
+    #: Operations of the whole run (Σ agent-steps × :func:`step_operations`) and of its costliest step.
+    work: int = 0
+    step_work: int = 0
+    work_keys: str = ""
 
     @property
     def memory_bytes(self) -> int:
@@ -131,11 +145,12 @@ class Budget:
     def describe(self) -> str:
         """One line for the start of a run: ``≈ 12.3 MiB of memory, ≤ 4.0 MiB on disk, ≤ 1.2e+06 agent-steps``."""
         return (f"needs ≈ {size_text(self.memory_bytes)} of memory, ≤ {size_text(self.disk_bytes)} on disk, "
-                f"≤ {_count(self.agent_steps)} agent-steps")
+                f"≤ {_count(self.agent_steps)} agent-steps (≤ {_count(self.work)} operations)")
 
     def as_dict(self) -> dict[str, Any]:
         """The estimate as plain data (``run.json`` records it)."""
         return {"memory_bytes": self.memory_bytes, "disk_bytes": self.disk_bytes, "agent_steps": self.agent_steps,
+                "operations": self.work, "operations_per_step": self.step_work,
                 "memory": {p.name: p.bytes for p in self.memory}, "disk": {p.name: p.bytes for p in self.disk}}
 
     # -------------------------------------------------------------- refusing
@@ -180,6 +195,18 @@ class Budget:
             raise UserError(f"{self.steps_keys}: the run may take up to {_count(self.agent_steps)} agent-steps, "
                             f"more than the limit of {_count(limit)} (months of computing); make them smaller, "
                             f"or set {STEPS_VARIABLE}=N")
+        self.check_work()
+
+    def check_work(self) -> None:
+        """Refuse a run whose agent-steps × operations per step exceed :data:`MAX_WORK`."""
+        limit = _limit_from_environment(WORK_VARIABLE, sizes=False)
+        if limit is _OFF:
+            return
+        limit = MAX_WORK if limit is None else limit
+        if self.work > limit:
+            raise UserError(f"{self.work_keys}: the run may take up to {_count(self.work)} operations "
+                            f"({_count(self.step_work)} in one agent-step), more than the limit of {_count(limit)} "
+                            f"(months of computing); make them smaller, or set {WORK_VARIABLE}=N")
 
 
 def dense_feature_count(features, obs_dim: int) -> int:
@@ -192,13 +219,55 @@ def dense_feature_count(features, obs_dim: int) -> int:
     return (features.order + 1) ** obs_dim
 
 
+def step_operations(study, space) -> tuple[int, str]:
+    """(operations of one agent-step that the study controls, the keys behind their largest share).
+
+    An upper estimate of the arithmetic of one step: the environment's own
+    (the robot marches ``rays × ray_range / ray_step`` samples; other kernels a
+    few operations), computing the features (``obs_dim`` operations each;
+    a polynomial's repeated products ``obs_dim × order``), summing every
+    action's value over them, and walking the eligibility traces (dense
+    traces: every weight; listed traces: at most the entries an episode can
+    visit).
+    """
+    from tdlab.envs.compiled import COMPILED_ENVS
+
+    spec = COMPILED_ENVS.get(study.env.id) if space.on_kernel else None
+    env_ops = spec.step_cost(study.env.kwargs) if spec is not None else 1
+    env_keys = "env.ray_step, env.ray_range, env.rays" if spec is not None and spec.step_cost_of else "env.id"
+    features, k, n_actions = study.features, space.obs_dim, space.n_actions
+    if features.kind == "random_units":
+        n_features, active, per_feature = features.n_features, features.n_features, k
+        keys = "features.units_per_scale, features.scales"
+    elif features.kind == "tiles":
+        n_features, active, per_feature = features.iht_size, features.tilings, k
+        keys = "features.tilings"
+    elif features.kind in DENSE_FEATURE_KINDS:
+        n_features = active = dense_feature_count(features, k)
+        per_feature = k * features.order if features.kind == "polynomial" else k
+        keys = "features.centres" if features.kind == "rbf" else "features.order"
+    else:  # a table: one index (binning is one operation per dimension)
+        n_features = math.prod(features.bins) if features.kind == "bins" else (space.n_discrete or 1)
+        active, per_feature = 1, k
+        keys = "features.bins" if features.kind == "bins" else "env.id"
+    feature_ops = active * (per_feature + n_actions)
+    trace_ops = 0
+    if study.learner.lambda_ is not None:
+        weights = n_actions * n_features
+        listed = features.kind in ("tiles", "bins", "discrete")
+        trace_ops = min(weights, space.max_steps * active) if listed else weights
+    shares = {env_keys: env_ops, keys: feature_ops, "learner.lambda, " + keys: trace_ops}
+    return env_ops + feature_ops + trace_ops, max(shares, key=shares.get)
+
+
 def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
     """The :class:`Budget` of a run: ``configurations`` with their ``spaces`` (one per configuration).
 
     ``spaces[i]`` has ``obs_dim``, ``n_actions``, ``n_discrete`` (or None),
     ``max_steps`` and ``n_stats`` (see :func:`tdlab.engine.configuration_spaces`).
     """
-    agents = tables = units = snapshots = rows = steps = 0
+    agents = tables = units = snapshots = rows = steps = work = step_work = 0
+    work_keys = ""
     width = 0
     largest: dict[str, tuple[int, Any]] = {}  # cost → (its size, the study of the configuration that costs most)
 
@@ -238,10 +307,15 @@ def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
         snapshots += n * len(study.snapshot_moments()) * w
         rows += n * (episodes - study.episodes + study.episodes // study.record.every)  # the rows recorded
         steps += n * episodes * space.max_steps
+        per_step, keys = step_operations(study, space)
+        work += n * episodes * space.max_steps * per_step
+        if per_step > step_work:
+            step_work, work_keys = per_step, keys
         width = max(width, episodes)
         note("tables", w, study)
         note("records", episodes, study)
         note("steps", episodes * space.max_steps, study)
+        note("work", episodes * space.max_steps * per_step, study)
     n_keys = len({k for c in configurations for k in c.values})
     n_snapshot_configs = sum(1 for c in configurations if c.study.snapshots)
     table_name = "Q-tables" if tabular and not linear else "weights" if linear and not tabular else "Q-tables and weights"
@@ -277,7 +351,9 @@ def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
         Part("agents.csv and figures", agents * 128 + FIGURE_BYTES * (2 * n_snapshot_configs + 8), named("seeds", "records")),
     ]
     return Budget(agents=agents, configurations=len(configurations), memory=memory, disk=disk, agent_steps=steps,
-                  steps_keys=named("episodes, test_episodes, env.max_episode_steps, seeds", "steps"))
+                  steps_keys=named("episodes, test_episodes, env.max_episode_steps, seeds", "steps"),
+                  work=work, step_work=step_work,
+                  work_keys=named(f"{work_keys or 'env.id'}, episodes, env.max_episode_steps, seeds", "work"))
 
 
 def streamed_records(rows: int, per_row: int) -> int:
@@ -291,7 +367,7 @@ def _value_of(study, key: str):
     """The value of dotted ``key`` in a validated study (None where it has none)."""
     node: Any = study
     for part in key.split("."):
-        node = getattr(node, part, None)
+        node = getattr(node, "lambda_" if part == "lambda" else part, None)
     return node
 
 
