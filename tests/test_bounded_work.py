@@ -142,3 +142,89 @@ def test_the_cli_refuses_an_unreachable_auto_before_building_anything(tmp_path, 
                       env={"RAY_ADDRESS": f"127.0.0.1:{closed_port()}"})
     assert "--address auto: no Ray cluster answers at RAY_ADDRESS=127.0.0.1:" in message
     assert not (tmp_path / "r").exists()
+
+
+# ------------------------------------------------------------------ policies: exponents and memory
+def tabular_policy(n_states: int, q_table) -> dict:
+    return {"format": "tdlab-policy", "version": 1, "tdlab_version": "0", "env_id": "X", "study": "s", "agent": 0,
+            "observation": ["x"], "n_actions": 3, "action_names": ["a", "b", "c"],
+            "features": {"kind": "bins", "bins": [n_states], "low": [0.0], "high": [1.0]}, "q_table": q_table}
+
+
+def polynomial_policy(exponents) -> dict:
+    return {"format": "tdlab-policy", "version": 1, "tdlab_version": "0", "env_id": "X", "study": "s", "agent": 0,
+            "observation": ["x", "y"], "n_actions": 2, "action_names": ["l", "r"],
+            "features": {"kind": "polynomial", "exponents": exponents},
+            "weights": [[0.5] * len(exponents), [-0.5] * len(exponents)]}
+
+
+def test_a_polynomial_exponent_that_takes_a_minute_per_action_is_refused(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(polynomial_policy([[0, 0], [1, 0], [0, 10**9]])))
+    started = time.monotonic()
+    with pytest.raises(runtime.PolicyError, match=r"features\.exponents\[2\]\[1\]: must be at most 64"):
+        runtime.Policy.load(path)
+    assert time.monotonic() - started < 5
+    highest = runtime.Policy.from_dict(polynomial_policy([[0, 0], [64, 0]]))
+    assert highest.q_values([0.5, 0.0]) == [0.5 + 0.5 * 0.5 ** 64, -0.5 - 0.5 * 0.5 ** 64]
+    with pytest.raises(UserError, match="features.order"):  # the study schema bounds the degree too
+        expand({**tiny_linear_study(grid={}), "features": {"kind": "polynomial", "order": 10**9}}, [])
+
+
+def peak_while(call) -> int:
+    tracemalloc.start()
+    try:
+        call()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_a_policy_file_is_read_in_a_few_times_its_size(tmp_path):
+    """Worst case for the tables: one-character numbers (``0,``), 8 bytes each once read."""
+    n = 60_000
+    path = tmp_path / "big.json"
+    path.write_text(json.dumps(tabular_policy(n, [[0, 0, 0]] * (n - 1) + [[0, 0, 1]]), separators=(",", ":")))
+    size = path.stat().st_size
+    policies = []
+    peak = peak_while(lambda: policies.append(runtime.Policy.load(path)))
+    assert peak <= 6 * size + (2 << 20), f"peak {peak:,} bytes for a file of {size:,}"
+    assert policies[0].act([1.0]) == 2 and policies[0].act([0.5]) == 0 and policies[0].q_values([1.0]) == [0, 0, 1]
+
+
+def test_values_outside_the_tables_are_bounded_before_they_are_parsed(tmp_path):
+    data = tabular_policy(2, [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    data["notes"] = [0] * 1_000_000  # readers ignore other keys, but not at any size
+    path = tmp_path / "hostile.json"
+    path.write_text(json.dumps(data, separators=(",", ":")))
+    size = path.stat().st_size
+    refusals = []
+
+    def load():
+        with pytest.raises(runtime.PolicyError, match="JSON values outside its tables") as caught:
+            runtime.Policy.load(path)
+        refusals.append(str(caught.value))
+
+    peak = peak_while(load)
+    assert refusals and peak <= 6 * size + (2 << 20), f"peak {peak:,} bytes for a file of {size:,}"
+
+
+def test_compact_tables_read_the_same_numbers_as_the_json_parser(tmp_path):
+    import random
+
+    rng = random.Random(3)
+    n = 3000
+    data = tabular_policy(n, [[rng.uniform(-1e3, 1e3), rng.random() * 1e-300, float(rng.randint(-9, 9))]
+                              for _ in range(n)])
+    data["label"] = 'a string that looks like a table: [[1, 2], [3, 4]] \\" ]] [['
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(data))
+    compact, plain = runtime.Policy.load(path), runtime.Policy.from_dict(json.loads(path.read_text()))
+    assert compact.label == data["label"]
+    for s in range(0, n, 7):
+        x = (s + 0.5) / n
+        assert compact.q_values([x]) == plain.q_values([x]) == data["q_table"][s]
+    bad = dict(data, q_table=data["q_table"][:-1] + [[0.0, "1", 0.0]])
+    path.write_text(json.dumps(bad))
+    with pytest.raises(runtime.PolicyError, match=rf"q_table\[{n - 1}\]\[1\]: must be a number"):
+        runtime.Policy.load(path)

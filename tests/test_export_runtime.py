@@ -245,7 +245,7 @@ def test_runtime_imports_only_the_standard_library():
             assert node.func.id not in ("__import__", "exec", "eval"), "no hidden imports"
     assert modules, "the AST walk found the imports"
     assert modules <= set(sys.stdlib_module_names) | {"__future__"}, modules
-    assert modules <= {"__future__", "json", "math", "operator", "re", "reprlib", "sys"}, modules  # all since 3.0
+    assert modules <= {"__future__", "array", "json", "math", "operator", "os", "re", "reprlib", "sys"}, modules  # all since 3.0
 
 
 def interpreters() -> list[str]:

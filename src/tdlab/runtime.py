@@ -111,9 +111,11 @@ naming the field, e.g. ``q_table[7]: has 2 values but n_actions is 3``.
 
 from __future__ import annotations
 
+import array
 import json
 import math
 import operator
+import os
 import re
 import reprlib
 import sys
@@ -133,6 +135,16 @@ __all__ = ["Policy", "PolicyError", "ObservationError", "FORMAT", "VERSION"]
 MAX_POLICY_BYTES = 256 * 1024 * 1024
 #: Deepest bracket nesting of a policy file (the format itself needs 3: features.W[i][j]).
 MAX_POLICY_DEPTH = 8
+#: Largest exponent of a polynomial policy (tdlab's ``features.order`` is at most 10): ``s ** c`` is
+#: computed by ``c`` products, as tdlab computes it, so ``c = 10**9`` would take a minute per action.
+MAX_POLYNOMIAL_EXPONENT = 64
+#: JSON values a policy file may hold outside its tables (names, bounds, ``b``), beyond one per 16 bytes
+#: of the file: each is a Python object of some 30-60 bytes, so a file of ``[],[],…`` cannot take 20× its size.
+MAX_POLICY_ITEMS = 100000
+#: Tables (lists of lists of numbers) of at least this many characters are read into flat arrays of
+#: floats, a slice of the text at a time, instead of a Python object per number.
+COMPACT_TABLE_CHARS = 4096
+_SLICE_CHARS = 1 << 16
 
 
 class PolicyError(ValueError):
@@ -225,6 +237,8 @@ class _Checker:
         return result
 
     def array(self, value, field: str, length=None, what: str = "") -> list:
+        if isinstance(value, _Table):
+            raise self.fail(field, "must be a list of single values (got a table of {} rows)".format(value.rows))
         if not isinstance(value, list):
             raise self.fail(field, "must be a list (got {})".format(_describe(value)))
         if length is not None and len(value) != length:
@@ -237,18 +251,170 @@ class _Checker:
         return [self.number(v, "{}[{}]".format(field, i))
                 for i, v in enumerate(self.array(value, field, length, what))]
 
-    def matrix(self, value, field: str, rows: int, rows_what: str, columns: int, columns_what: str) -> list:
-        """A list of ``rows`` lists of ``columns`` finite numbers."""
+    def row_count(self, value, field: str) -> int:
+        """Rows of a table (a list, or a :class:`_Table` still in the text); it must not be empty."""
+        if isinstance(value, _Table):
+            return value.rows
+        return len(self.array(value, field))
+
+    def rows(self, value, field: str):
+        """``(i, row)`` of a table: a list's items, or a :class:`_Table`'s rows parsed a slice at a time."""
+        if isinstance(value, _Table):
+            return enumerate(row for rows in value.parsed_slices(self, field) for row in rows)
+        return enumerate(value)
+
+    def _compact_matrix(self, table: "_Table", field: str, columns: int, columns_what: str) -> "_Rows":
+        """A :class:`_Table`'s rows as one flat array of floats, checked a slice at a time (C-level passes)."""
+        result, first = array.array("d"), 0
+        for rows in table.parsed_slices(self, field):
+            try:
+                if all(type(row) is list and len(row) == columns for row in rows):
+                    values = [v for row in rows for v in row]
+                    if all(type(v) is float or type(v) is int for v in values):
+                        block = array.array("d", values)
+                        if all(map(math.isfinite, block)):
+                            result.extend(block)
+                            first += len(rows)
+                            continue
+            except OverflowError:  # an integer too large for a float: named below
+                pass
+            for i, row in enumerate(rows):  # a bad value in this slice: find and name it
+                result.extend(self.row(row, "{}[{}]".format(field, first + i), columns, columns_what))
+            first += len(rows)
+        return _Rows(result, columns)
+
+    def row(self, row, where: str, columns: int, columns_what: str) -> list:
+        """One row of a table: a list of ``columns`` finite numbers, as floats."""
+        if not isinstance(row, list):
+            raise self.fail(where, "must be a list (got {})".format(_describe(row)))
+        if len(row) != columns:
+            raise self.fail(where, "has {} values but {}".format(len(row), columns_what))
+        return [self.number(v, "{}[{}]".format(where, j)) for j, v in enumerate(row)]
+
+    def matrix(self, value, field: str, rows: int, rows_what: str, columns: int, columns_what: str):
+        """``rows`` rows of ``columns`` finite numbers: lists of floats, or a :class:`_Rows` for a :class:`_Table`."""
+        if isinstance(value, _Table):
+            if value.rows != rows:
+                raise self.fail(field, "has {} entries but {}".format(value.rows, rows_what or "needs {}".format(rows)))
+            return self._compact_matrix(value, field, columns, columns_what)
         table = self.array(value, field, rows, rows_what)
-        result = []
-        for i, row in enumerate(table):
-            where = "{}[{}]".format(field, i)
-            if not isinstance(row, list):
-                raise self.fail(where, "must be a list (got {})".format(_describe(row)))
-            if len(row) != columns:
-                raise self.fail(where, "has {} values but {}".format(len(row), columns_what))
-            result.append([self.number(v, "{}[{}]".format(where, j)) for j, v in enumerate(row)])
-        return result
+        return [self.row(row, "{}[{}]".format(field, i), columns, columns_what) for i, row in enumerate(table)]
+
+
+class _Table:
+    """A list of lists of numbers left in the file's text (``text[start:end]``) until a field asks for it.
+
+    Its rows are parsed a slice of about :data:`_SLICE_CHARS` characters at a
+    time with :func:`json.loads` (the same numbers, the same errors) and kept
+    as floats in one flat array (:class:`_Rows`): 8 bytes a number, where a
+    Python list of floats takes 32 and more.
+    """
+
+    __slots__ = ("text", "start", "end", "rows")
+
+    def __init__(self, text: str, start: int, end: int):
+        self.text, self.start, self.end = text, start, end
+        self.rows = text.count("[", start, end) - 1
+
+    def __repr__(self) -> str:
+        return "[[...] x {}]".format(self.rows)
+
+    def parsed_slices(self, check: "_Checker", field: str):
+        """Lists of rows as :func:`json.loads` reads them; a malformed slice is a :class:`PolicyError` naming ``field``."""
+        text, pos, end = self.text, self.start + 1, self.end - 1  # inside the outer brackets
+        first = True
+        while pos < end:
+            cut = text.find("]", min(pos + _SLICE_CHARS, end), end)
+            cut = end if cut < 0 else cut + 1
+            piece = text[pos:cut].strip()
+            if not first:
+                if not piece.startswith(","):
+                    raise check.fail(field, "not valid JSON (rows not separated by commas)")
+                piece = piece[1:]
+            try:
+                rows = json.loads("[" + piece + "]")
+            except (ValueError, RecursionError) as exc:
+                raise check.fail(field, "not valid JSON ({})".format(_shorten(str(exc)))) from None
+            yield rows
+            first, pos = False, cut
+
+
+class _Rows:
+    """Rows of ``columns`` floats over one flat ``array('d')``; row ``i`` is a zero-copy view of floats."""
+
+    __slots__ = ("_view", "columns", "_n")
+
+    def __init__(self, flat, columns: int):
+        self._view = memoryview(flat)
+        self.columns, self._n = columns, len(flat) // columns
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: int):
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError("row {} of {}".format(i, self._n))
+        c = self.columns
+        return self._view[i * c:(i + 1) * c]
+
+    def __iter__(self):
+        for i in range(self._n):
+            yield self[i]
+
+
+_TABLE_OR_STRING = re.compile(r'"[^"]*"|\[\s*\[')  # in the text with escapes blanked: strings are "[^"]*"
+_TABLE_START = re.compile(r"\[\s*\[")
+_TABLE_END = re.compile(r"\]\s*\]")
+_NOT_IN_TABLE = re.compile(r'[{}"]')
+
+
+def _compact_tables(text: str, token: str):
+    """(the text with every long table replaced by ``{"token": k}``, the :class:`_Table` list).
+
+    Works on a copy of the text with every escape ``\\x`` blanked to two
+    characters (offsets unchanged), where a string is ``"[^"]*"``: a table is
+    looked for only outside strings, and no pattern repeats a group (linear, no
+    backtracking stack on any input).
+    """
+    flat = _JSON_ESCAPE.sub("__", text)
+    tables, pieces, pos, done = [], [], 0, 0
+    ending = opening = None  # the next "]]" and the next "[[" after a candidate (each searched once: linear)
+    while True:
+        match = _TABLE_OR_STRING.search(flat, pos)
+        if match is None:
+            break
+        start = match.start()
+        if flat[start] == '"':
+            pos = match.end()
+            continue
+        if ending is None or ending.start() < start:
+            ending = _TABLE_END.search(flat, start)
+            if ending is None:
+                break  # no table closes after here
+        if opening is None or opening.start() <= start:
+            opening = _TABLE_START.search(flat, start + 1)
+        end = ending.end()
+        pos = start + 1
+        if end - start < COMPACT_TABLE_CHARS or (opening is not None and opening.start() < end):
+            continue  # short, or deeper than a list of rows: left to the JSON parser
+        if _NOT_IN_TABLE.search(flat, start, end) or flat.count("[", start, end) != flat.count("]", start, end):
+            continue
+        tables.append(_Table(text, start, end))
+        pieces.append(text[done:start])
+        pieces.append('{{"{}": {}}}'.format(token, len(tables) - 1))
+        pos = done = end
+    del flat
+    if not tables:
+        return text, tables
+    pieces.append(text[done:])
+    return "".join(pieces), tables
+
+
+def json_items_bound(text: str) -> int:
+    """An upper bound of the values in JSON ``text`` (a value follows each ``[``, ``{``, ``,`` or ``:``, or none)."""
+    return 1 + sum(text.count(c) for c in "[{,:")
 
 
 # ----------------------------------------------------------------------------- the policy
@@ -430,8 +596,7 @@ class Policy:
         self.activation = activation
         self._activate = _ACTIVATION_FUNCTIONS[activation]
         W = check.get(features, "W", "features.")
-        check.array(W, "features.W")
-        self._W = check.matrix(W, "features.W", len(W), "", self.obs_dim,
+        self._W = check.matrix(W, "features.W", check.row_count(W, "features.W"), "", self.obs_dim,
                                "observation names {} dimensions".format(self.obs_dim))
         self.n_features = len(self._W)
         self._features_text = "features.W has {} units".format(self.n_features)
@@ -454,13 +619,14 @@ class Policy:
         self._widths = [hi - lo for lo, hi in zip(low, high)]
         self.iht_size = check.integer(check.get(features, "iht_size", "features."), "features.iht_size", self.tilings)
         rows = check.get(features, "coordinates", "features.")
-        if not isinstance(rows, list):
+        if not isinstance(rows, (list, _Table)):
             raise check.fail("features.coordinates", "must be a list (got {})".format(_describe(rows)))
-        if len(rows) > self.iht_size:
+        n_rows = rows.rows if isinstance(rows, _Table) else len(rows)
+        if n_rows > self.iht_size:
             raise check.fail("features.coordinates", "has {} rows but features.iht_size is {}".format(
-                len(rows), self.iht_size))
+                n_rows, self.iht_size))
         table = {}
-        for i, row in enumerate(rows):
+        for i, row in check.rows(rows, "features.coordinates"):
             where = "features.coordinates[{}]".format(i)
             if not isinstance(row, list) or len(row) != self.obs_dim + 1:
                 raise check.fail(where, "must be a list of {} integers (the tiling, then one per dimension; got {})"
@@ -534,8 +700,7 @@ class Policy:
         """The matrix of a polynomial (exponents), Fourier (coefficients) or RBF (centres, widths) policy."""
         key = {"polynomial": "exponents", "fourier": "coefficients", "rbf": "centres"}[self.kind]
         rows = check.get(features, key, "features.")
-        check.array(rows, "features." + key)
-        self._C = check.matrix(rows, "features." + key, len(rows), "", self.obs_dim,
+        self._C = check.matrix(rows, "features." + key, check.row_count(rows, "features." + key), "", self.obs_dim,
                                "observation names {} dimensions".format(self.obs_dim))
         self.n_features = len(self._C)
         self._features_text = "features.{} has {} rows".format(key, self.n_features)
@@ -545,6 +710,10 @@ class Policy:
                     if not (c >= 0 and c == int(c)):
                         raise check.fail("features.exponents[{}][{}]".format(i, j),
                                          "must be a whole number >= 0 (got {!r})".format(c))
+                    if c > MAX_POLYNOMIAL_EXPONENT:
+                        raise check.fail("features.exponents[{}][{}]".format(i, j),
+                                         "must be at most {} (got {!r}): each power is that many products, "
+                                         "computed for every action".format(MAX_POLYNOMIAL_EXPONENT, c))
         if self.kind == "rbf":
             self._widths = check.numbers(check.get(features, "widths", "features."), "features.widths",
                                          self.obs_dim, "observation names {} dimensions".format(self.obs_dim))
@@ -563,18 +732,34 @@ class Policy:
     def load(cls, path, max_bytes: int = MAX_POLICY_BYTES) -> "Policy":
         """Read a policy file written by ``tdlab export``; :class:`PolicyError` if it is bad.
 
-        The file is untrusted: at most ``max_bytes`` bytes are read (a larger file
-        is refused before it is loaded), it must be UTF-8 (a bad byte is reported
-        with its offset), and its brackets may nest at most
-        :data:`MAX_POLICY_DEPTH` deep (checked before the JSON parser runs).
+        The file is untrusted: a file over ``max_bytes`` bytes is refused from
+        its size before it is read (and at most ``max_bytes + 1`` bytes are ever
+        read), it must be UTF-8 (a bad byte is reported with its offset), and its
+        brackets may nest at most :data:`MAX_POLICY_DEPTH` deep (checked before
+        the JSON parser runs).  Memory stays within a few times the file's size:
+        long tables of numbers (``q_table``, ``weights``, ``features.W`` …) are
+        parsed a slice at a time into flat arrays of floats (8 bytes a number),
+        and the rest of the file may hold at most :data:`MAX_POLICY_ITEMS` values
+        plus one per 16 bytes (checked before it is parsed).
         """
         source = str(path)
         try:
             with open(path, "rb") as handle:
-                raw = handle.read(max_bytes + 1)
+                try:
+                    size = os.fstat(handle.fileno()).st_size
+                except OSError:
+                    size = 0
+                if size > max_bytes:
+                    raise PolicyError("{}: larger than {} bytes, the limit for a policy file (Policy.load(path, "
+                                      "max_bytes=...) reads a larger one)".format(source, max_bytes))
+                # read(n) allocates n bytes first: ask for what the file holds (one more tells it grew)
+                wanted = max_bytes + 1 if size <= 0 else min(max_bytes, size) + 1
+                raw = handle.read(wanted)
+                if len(raw) == wanted and wanted <= max_bytes:  # it grew while being read
+                    raw += handle.read(max_bytes + 1 - wanted)
         except OSError as exc:
             raise PolicyError("{}: cannot read the policy file ({})".format(source, exc.strerror or exc)) from None
-        if len(raw) > max_bytes:
+        if len(raw) > max_bytes:  # a file that grew, or one without a size (a pipe)
             raise PolicyError("{}: larger than {} bytes, the limit for a policy file (Policy.load(path, "
                               "max_bytes=...) reads a larger one)".format(source, max_bytes))
         try:
@@ -582,12 +767,26 @@ class Policy:
         except UnicodeDecodeError as exc:
             raise PolicyError("{}: not valid UTF-8 at byte {} ({}); a policy file is JSON text".format(
                 source, exc.start, exc.reason)) from None
+        size, raw = len(raw), None
         if json_depth_exceeds(text, MAX_POLICY_DEPTH):
             raise PolicyError("{}: not a policy file: JSON nested deeper than {} levels".format(source, MAX_POLICY_DEPTH))
+        token = "tdlab-table-" + os.urandom(16).hex()
+        skeleton, tables = _compact_tables(text, token)
+        items, allowed = json_items_bound(skeleton), MAX_POLICY_ITEMS + size // 16
+        if items > allowed:
+            raise PolicyError("{}: not a policy file: about {} JSON values outside its tables, more than the {} a "
+                              "file of {} bytes may hold".format(source, items, allowed, size))
+
+        def table_of(mapping: dict):
+            if len(mapping) == 1 and token in mapping and isinstance(mapping[token], int):
+                return tables[mapping[token]]
+            return mapping
+
         try:
-            data = json.loads(text)
+            data = json.loads(skeleton, object_hook=table_of if tables else None)
         except (ValueError, RecursionError) as exc:  # json.JSONDecodeError, or an over-long integer
             raise PolicyError("{}: not valid JSON ({})".format(source, _shorten(str(exc)))) from None
+        del skeleton
         return cls(data, source)
 
     @classmethod
