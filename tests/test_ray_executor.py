@@ -240,3 +240,19 @@ def test_the_issue_11_rules_on_ray_shards_write_the_local_run_folder(ray_instanc
     assert_same_run_folder(tmp_path / "local", tmp_path / "ray")
     learned = np.load(tmp_path / "ray" / "learned.npz")
     assert "0/w2" in learned and "3/w2" not in learned
+
+
+def test_env_import_finds_a_module_in_the_drivers_folder_on_the_ray_workers(ray_instance, tmp_path, monkeypatch):
+    """The folder the command runs in is importable on the workers too (they run in folders of their own)."""
+    name = f"cwd_ray_envs_{abs(hash(str(tmp_path))) % 10**8}"
+    (tmp_path / f"{name}.py").write_text(
+        "import gymnasium as gym\n"
+        f"gym.register('cwdray/{name}-v0', entry_point='gymnasium.envs.classic_control:CartPoleEnv', "
+        "max_episode_steps=20)\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path))])
+    study = tiny_linear_study(env={"id": f"cwdray/{name}-v0", "import": name}, grid={}, seeds=2, episodes=3,
+                              test_episodes=1)
+    local = tdlab.run(study)
+    remote = tdlab.run(study, executor="ray", shards=2)
+    assert local.episodes.equals(remote.episodes)
