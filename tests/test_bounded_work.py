@@ -89,7 +89,8 @@ def test_ray_samples_and_feature_families_drive_the_operations_of_a_step():
 def test_the_work_limit_can_be_set_and_turned_off(tmp_path, monkeypatch):
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump(tiny_linear_study()))
-    message = refused(["run", str(study), "--out", str(tmp_path / "r")], env={"TDLAB_MAX_WORK": "1000"})
+    message = refused(["run", str(study), "--out", str(tmp_path / "r")],
+                      env={"TDLAB_MAX_WORK": "1000", "TDLAB_MAX_AGENT_STEPS": "none"})
     assert "operations" in message and "TDLAB_MAX_WORK" in message and not (tmp_path / "r").exists()
     monkeypatch.setenv("TDLAB_MAX_WORK", "none")
     b = prepare(tiny_linear_study(grid={}, seeds=1, episodes=2)).budget

@@ -186,12 +186,10 @@ class Budget:
                             f"Make them smaller, choose another --out, or set {DISK_VARIABLE}=SIZE")
 
     def check_steps(self) -> None:
-        """Refuse a run that may take more than :data:`MAX_AGENT_STEPS` agent-steps."""
+        """Refuse a run that may take more than :data:`MAX_AGENT_STEPS` agent-steps (then :meth:`check_work`)."""
         limit = _limit_from_environment(STEPS_VARIABLE, sizes=False)
-        if limit is _OFF:
-            return
-        limit = MAX_AGENT_STEPS if limit is None else limit
-        if self.agent_steps > limit:
+        if limit is not _OFF and self.agent_steps > (MAX_AGENT_STEPS if limit is None else limit):
+            limit = MAX_AGENT_STEPS if limit is None else limit
             raise UserError(f"{self.steps_keys}: the run may take up to {_count(self.agent_steps)} agent-steps, "
                             f"more than the limit of {_count(limit)} (months of computing); make them smaller, "
                             f"or set {STEPS_VARIABLE}=N")
