@@ -78,7 +78,7 @@ every float round-trips exactly; NaN and infinities are not allowed)::
   number per unit; an optional ``"scale"`` multiplies every feature (scikit-learn's
   ``RBFSampler`` factor ``sqrt(2 / units per group)``, ``rbf_sampler_scale``).
 * ``{"kind": "polynomial", "exponents": [[...], ...]}``: ``x_i = Π_j s_j ** c_ij``
-  (whole exponents ``c_ij >= 0``, one row of ``len(observation)`` per feature).
+  (whole exponents ``0 <= c_ij <= 64``, one row of ``len(observation)`` per feature).
 * ``{"kind": "fourier", "coefficients": [[...], ...]}``: ``x_i = cos(π Σ_j c_ij u_j)`` with
   ``u_j = (s_j + 1) / 2``.
 * ``{"kind": "rbf", "centres": [[...], ...], "widths": [...]}``:
