@@ -63,8 +63,10 @@ class ExecutorOptions:
         if not self.checkpoint_every >= 0:
             raise UserError(f"--checkpoint-every: must be 0 or more seconds (got {self.checkpoint_every})")
         if self.kind == "ray":
-            require_ray()
-            if self.address is not None:  # before any agent is built: Ray itself would retry for minutes
+            ray = require_ray()
+            # Before any agent is built: Ray itself would retry for minutes.  A Ray already initialised
+            # in this process (a notebook) is used as it is, whatever the address says.
+            if self.address is not None and not ray.is_initialized():
                 from tdlab.executors.ray_address import check_reachable
 
                 check_reachable(self.address)
