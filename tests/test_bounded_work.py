@@ -219,7 +219,7 @@ def test_compact_tables_read_the_same_numbers_as_the_json_parser(tmp_path):
                               for _ in range(n)])
     data["label"] = 'a string that looks like a table: [[1, 2], [3, 4]] \\" ]] [['
     path = tmp_path / "p.json"
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(data, indent=2))  # white space around every row, as tdlab export writes it
     compact, plain = runtime.Policy.load(path), runtime.Policy.from_dict(json.loads(path.read_text()))
     assert compact.label == data["label"]
     for s in range(0, n, 7):

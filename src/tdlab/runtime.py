@@ -327,6 +327,8 @@ class _Table:
             cut = text.find("]", min(pos + _SLICE_CHARS, end), end)
             cut = end if cut < 0 else cut + 1
             piece = text[pos:cut].strip()
+            if not piece:  # only the white space before the closing bracket
+                break
             if not first:
                 if not piece.startswith(","):
                     raise check.fail(field, "not valid JSON (rows not separated by commas)")
