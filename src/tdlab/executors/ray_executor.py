@@ -22,7 +22,7 @@ machine (all its CPUs) and shuts it down at the end; with ``auto`` or
 from __future__ import annotations
 
 import logging
-import socket
+import os
 import sys
 from contextlib import contextmanager
 from typing import Any, Iterator
@@ -33,6 +33,7 @@ from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.population import episodes_of
 from tdlab.errors import RunFailed, UserError
+from tdlab.executors.ray_address import check_reachable
 from tdlab.executors.shard_task import ShardInput, ShardOutput, run_shard
 from tdlab.executors.shards import Shard, plan_shards
 
@@ -43,20 +44,13 @@ SHARDS_PER_SLOT = 4
 POLL_SECONDS = 0.25
 
 
-def check_reachable(address: str, seconds: float = 5.0) -> None:
-    """Refuse (UserError) a ``HOST:PORT`` or ``ray://HOST:PORT`` address where nothing listens.
-
-    Ray itself would retry for minutes; ``auto`` is left to Ray, which answers at once.
-    """
-    target = address.split("://", 1)[-1]
-    host, _, port = target.rpartition(":")
-    if address == "auto" or not host or not port.isdigit():
-        return
+def driver_path() -> tuple[str, ...]:
+    """The folder the command runs in, then the driver's ``sys.path``: where a worker looks for ``env.import``."""
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=seconds).close()
-    except OSError as exc:
-        raise UserError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start one with "
-                        "`ray start --head`, or give its address") from None
+        here = [os.getcwd()]
+    except OSError:
+        here = []
+    return tuple(here + [os.path.abspath(p) if p else p for p in sys.path])
 
 
 @contextmanager
@@ -182,7 +176,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
             rows = shard.rows
             shard_log = log_rows(log, rows)
             payload = ShardInput(shard.number, [agents[k] for k in rows], [compiled[k] for k in rows], shard_log,
-                                 next_episode[rows].copy(), tdlab.__version__, source, tuple(sys.path))
+                                 next_episode[rows].copy(), tdlab.__version__, source, driver_path())
             pending[task.remote(payload, board)] = shard
         shown: dict[int, tuple[int, int]] = {}
 
