@@ -80,9 +80,25 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
     :mod:`tdlab.executors`).  With ``out`` (the run folder to be written), the
     finished work is kept in ``out`` as it goes, and ``resume`` continues from
     the work kept there by an interrupted run (see :mod:`tdlab.executors.resume`).
+    The whole finished simulation is kept before anything else is done with it,
+    so a failure while gathering the results raises
+    :class:`~tdlab.errors.WorkKept` and a resume gathers them without simulating.
     """
     start = time.perf_counter()
     outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume)
+    from tdlab.stopping import pause_for_test
+
+    pause_for_test("simulation-end")  # TEST ONLY (tests/test_kill_resume.py): a no-op unless asked for
+    try:
+        return _gather(prepared, outcome, start)
+    except Exception as exc:  # noqa: BLE001 - the simulation is over: whatever fails now, its work is kept
+        if out is None:
+            raise
+        raise work_kept(out, "gathering the results", exc) from exc
+
+
+def _gather(prepared: Prepared, outcome, start: float) -> Results:
+    """The :class:`Results` of a finished population (its tables, learned arrays and ``run.json``)."""
     log = outcome.log
     seconds = time.perf_counter() - start
     simulation_seconds = max(seconds - log.compile_seconds, 0.0)
@@ -147,7 +163,12 @@ def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[
     there at the end (``force`` replaces a non-empty one) and finished work is
     kept in it as the run goes (the local engine every ``checkpoint_every``
     seconds, Ray per finished shard); ``resume=True`` continues the run an
-    interrupted call left in ``out``.
+    interrupted call left in ``out``.  If the run folder cannot be written
+    after the simulation (a full disk, any failure), :class:`~tdlab.errors.WorkKept`
+    is raised and the simulation stays kept in ``out``: the same call with
+    ``resume=True`` writes the folder without simulating again.  If only the
+    figures fail, the folder is written and :class:`~tdlab.errors.FiguresFailed`
+    is raised (``tdlab plot OUT`` draws them).
     """
     options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
     if out is not None:
@@ -161,5 +182,43 @@ def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[
     results = execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options, out=out,
                       resume=resume)
     if out is not None:
-        results.save(out, force=True, plots=plots)
+        write_run_folder(results, out, plots=plots)
     return results
+
+
+def write_run_folder(results: Results, out: str | Path, *, plots: bool = True,
+                     before_figures: Callable[[], None] | None = None) -> Path:
+    """Write the run folder of a finished simulation whose work is kept in ``out``.
+
+    The target was checked before the run (empty, or holding only this run's
+    kept work), so it is replaced.  If writing the data fails — a full disk, a
+    failing writer, any exception — the staged files are removed, the kept work
+    stays, and :class:`~tdlab.errors.WorkKept` says what failed and how to go
+    on (a resume writes the folder without simulating again).  If only the
+    figures fail, the folder stays written: :class:`~tdlab.errors.FiguresFailed`.
+    """
+    from tdlab.errors import FiguresFailed
+
+    try:
+        return results.save(out, force=True, plots=plots, before_figures=before_figures)
+    except FiguresFailed:
+        raise
+    except Exception as exc:  # noqa: BLE001 - see the docstring: the message must say what is kept
+        raise work_kept(out, "writing the run folder", exc) from exc
+
+
+def work_kept(out: str | Path, doing: str, exc: BaseException):
+    """The :class:`~tdlab.errors.WorkKept` for ``exc`` raised while ``doing`` (naming the kept work, if there is any)."""
+    from tdlab.errors import UserError, WorkKept
+    from tdlab.excerpt import shorten
+    from tdlab.results import rundir
+
+    kept = Path(out) / rundir.KEPT_DIR
+    if isinstance(exc, OSError) and exc.strerror:
+        cause = f"{exc.strerror}" + (f": {exc.filename}" if exc.filename else "")
+    elif isinstance(exc, UserError):
+        cause = str(exc)
+    else:
+        cause = f"{type(exc).__name__}: {exc}"
+    return WorkKept(f"{doing} failed ({shorten(cause, 120)})", kept if rundir.holds_kept_work(out) else None,
+                    user_error=isinstance(exc, UserError))

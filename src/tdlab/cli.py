@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import List, Optional
 
@@ -161,6 +162,14 @@ def run(
     steps = [0]
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("episodes"), TimeElapsedColumn(), TextColumn("{task.fields[rate]}")]
+    from tdlab.api import write_run_folder
+    from tdlab.errors import FiguresFailed, WorkKept
+    from tdlab.stopping import Terminated, sigterm_interrupts
+
+    phase = ["simulation"]  # then "writing", then "figures": what an interrupt may have stopped
+    figures_failed: FiguresFailed | None = None
+    signals = ExitStack()
+    signals.enter_context(sigterm_interrupts())  # SIGTERM unwinds like Ctrl-C until the folder is written
     try:
         with Progress(*columns, console=console, transient=False) as bar:
             task = bar.add_task("training", total=prepared.total_episodes, rate="")
@@ -177,13 +186,33 @@ def run(
                 bar.update(task, description=f"training ({text})")
 
             results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status)
-        with console.status("writing the run folder and figures"):
+        phase[0] = "writing"
+        with console.status("writing the run folder") as writing:
+            def drawing() -> None:
+                phase[0] = "figures"
+                writing.update("drawing the figures")
+
             # The target was checked above: empty, or holding only this run's kept work.
-            results.save(target, force=True, plots=plots)
-    except KeyboardInterrupt:
-        console.print("[yellow]interrupted: no run folder was written[/]")
-        _mention_kept_work(target)
-        raise typer.Exit(130)
+            try:
+                write_run_folder(results, target, plots=plots, before_figures=drawing)
+            except FiguresFailed as exc:  # the folder is written: its summary is printed below
+                figures_failed = exc
+    except KeyboardInterrupt as exc:
+        stopped = "stopped by SIGTERM" if isinstance(exc, Terminated) else "interrupted"
+        # Written: the staged folder replaced the kept work (an interrupt in the figures, or just after the rename).
+        written = phase[0] != "simulation" and rundir.is_run_folder(target) and not rundir.holds_kept_work(target)
+        if written and plots:
+            console.print(f"[yellow]{stopped} while drawing the figures:[/] the run folder {escape(str(target))} is "
+                          f"written without them; draw them with `tdlab plot {escape(str(target))}`", highlight=False)
+        elif written:
+            console.print(f"[yellow]{stopped}:[/] the run folder {escape(str(target))} is written", highlight=False)
+        else:
+            console.print(f"[yellow]{stopped}: no run folder was written[/]")
+            _mention_kept_work(target)
+        raise typer.Exit(143 if isinstance(exc, Terminated) else 130)
+    except WorkKept as exc:
+        console.print(f"[bold red]run failed:[/] {escape(shorten_message(exc.describe(_CONTINUE)))}", highlight=False)
+        raise typer.Exit(EXIT_BAD_INPUT if exc.user_error else EXIT_RUN_FAILED)
     except RunFailed as exc:
         console.print(f"[bold red]run failed:[/] {escape(str(exc))}", highlight=False)
         console.print("no run folder was written", highlight=False)
@@ -191,9 +220,13 @@ def run(
     except UserError as exc:
         _fail(str(exc))
         return
-    except OSError as exc:  # the disk filled up, the folder vanished: the staging folder is already removed
-        _fail(f"--out {target}: cannot write the run folder ({exc.strerror or exc}); nothing was written")
-        return
+    except OSError as exc:  # keeping the work failed during the simulation (a full disk, the folder vanished)
+        console.print(f"[bold red]run failed:[/] --out {escape(str(target))}: cannot keep the run's work "
+                      f"({escape(exc.strerror or str(exc))}); no run folder was written", highlight=False)
+        _mention_kept_work(target)
+        raise typer.Exit(EXIT_RUN_FAILED)
+    finally:
+        signals.close()
     print_summary(results.summary)
     diverged = int(results.agents["diverged_episode"].notna().sum())
     if diverged:
@@ -207,6 +240,9 @@ def run(
         out.print(f"compiling the engine took {compile_seconds:.1f} s more (once per tdlab version and kind of "
                   "study: the compiled code is cached, so later runs start in seconds)")
     out.print(f"run folder: {target}", markup=False, highlight=False)  # paths are user text
+    if figures_failed is not None:
+        console.print(f"[bold red]figures failed:[/] {escape(shorten_message(str(figures_failed)))}", highlight=False)
+        raise typer.Exit(EXIT_RUN_FAILED)
     if plots:
         out.print(f"figures:    {target / rundir.PLOTS_DIR}", markup=False, highlight=False)
         _print_skipped(target / rundir.PLOTS_DIR)
@@ -222,12 +258,22 @@ def _print_skipped(folder: Path) -> None:
             out.print(f"  not drawn: {line}", markup=False, highlight=False)
 
 
+#: How the CLI says to go on from kept work.
+_CONTINUE = "continue with the same command and --resume"
+
+
+def shorten_message(message: str) -> str:
+    from tdlab.excerpt import shorten_message as shorten
+
+    return shorten(message)
+
+
 def _mention_kept_work(target: Path) -> None:
     from tdlab.results import rundir
 
     if (target / rundir.KEPT_DIR).is_dir():
-        console.print(f"the finished work is kept in {escape(str(target / rundir.KEPT_DIR))}; continue with the "
-                      "same command and --resume", highlight=False)
+        console.print(f"the finished work is kept in {escape(str(target / rundir.KEPT_DIR))}; {_CONTINUE}",
+                      highlight=False)
 
 
 @app.command()

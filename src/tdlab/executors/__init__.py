@@ -106,7 +106,7 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
     # The records stream into part files of a temporary folder; a checkpoint moves them beside the kept work.
     log = EpisodeLog.for_agents(agents, compiled, keep_folder)
     if out_dir is not None:
-        if resume and kept.exists():
+        if resume and (kept.exists() or kept.pieces()):  # pieces without a manifest: damaged, refused by check
             kept.check()
             restored = kept.restore(agents, log, next_episode)
             resumed = {"agents": restored.agents, "finished_agents": restored.finished,
@@ -117,7 +117,12 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
                 status(f"resumed {restored.agents} agents, {restored.finished} of them finished")
     kept_steps = int(log.agent_steps.sum())
     start = time.perf_counter()
-    if options.kind == "ray":
+    left = any(next_episode[k] < agent.n_episodes for k, agent in enumerate(agents))
+    if not left and resumed is not None:
+        # The kept work holds the whole simulation (a run whose folder failed to be written):
+        # nothing to run, so no Ray to start either.
+        provenance = {"executor": options.kind, "nothing_left_to_run": True}
+    elif options.kind == "ray":
         from tdlab.executors.ray_executor import run_ray
 
         provenance = run_ray(agents, compiled, log, next_episode, options, progress, status, kept)

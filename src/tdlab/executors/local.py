@@ -3,7 +3,8 @@
 With kept work enabled it checkpoints the population between blocks of
 episodes (at most every ``checkpoint_every`` seconds, and after each kernel
 group or python-path agent that finishes), so that an interrupted run loses at
-most that much.
+most that much; and once more when the last agent has finished, so that a
+failure while the run folder is written loses no simulation at all.
 """
 
 from __future__ import annotations
@@ -23,8 +24,11 @@ def run_local(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_e
     """Run every agent from ``next_episode`` on; returns the provenance for ``run.json``."""
     from tdlab.executors.resume import LocalCheckpoint
 
-    checkpoint = None if kept is None else LocalCheckpoint(kept, agents, log, options.checkpoint_every)
+    checkpoint = (None if kept is None
+                  else LocalCheckpoint(kept, agents, log, options.checkpoint_every, next_episode))
     next_episode[...] = run_agents(agents, compiled, log, next_episode, progress, checkpoint)
+    if checkpoint is not None:
+        checkpoint.finish(next_episode)  # the finished simulation is kept before anything is written
     provenance: dict[str, Any] = {"executor": "local", "threads": numba.get_num_threads()}
     if checkpoint is not None:
         provenance["checkpoints"] = checkpoint.saves

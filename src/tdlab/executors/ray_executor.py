@@ -70,11 +70,14 @@ def ray_session(address: str | None) -> Iterator[Any]:
     quiet = dict(logging_level=logging.ERROR, log_to_driver=False)
     if address:
         check_reachable(address)
+    from tdlab.stopping import sigterm_kept
+
     try:
-        if address:
-            ray.init(address=address, **quiet)
-        else:
-            ray.init(include_dashboard=False, **quiet)
+        with sigterm_kept():  # ray.init installs a SIGTERM handler that would skip the --resume hint
+            if address:
+                ray.init(address=address, **quiet)
+            else:
+                ray.init(include_dashboard=False, **quiet)
     except (ConnectionError, RuntimeError, ValueError) as exc:
         where = f"--address {address}" if address else "--executor ray"
         raise UserError(f"{where}: cannot start or join a Ray cluster ({exc})".replace("\n", " ")) from None

@@ -131,12 +131,7 @@ class KeptWork:
     # ---------------------------------------------------------------- checking
     def check(self) -> None:
         """Refuse (UserError) kept work that belongs to another study, tdlab or seeds."""
-        try:
-            kept = json.loads((self.folder / MANIFEST_FILE).read_text())
-            kept_study = yaml.safe_load((self.folder / STUDY_FILE).read_text()) or {}
-        except (OSError, ValueError, yaml.YAMLError) as exc:
-            raise UserError(f"--resume: the kept work in {self.folder} is unreadable ({exc}); "
-                            "pass --force instead of --resume to start over") from None
+        kept, kept_study = self._read_mapping(MANIFEST_FILE, json.loads), self._read_mapping(STUDY_FILE, yaml.safe_load)
         now = self.identity
         where = f"--resume: the kept work in {self.folder}"
         if kept.get("format") != FORMAT:
@@ -156,6 +151,17 @@ class KeptWork:
         if difference:
             raise UserError(f"{where} is of another study: {difference}; run the same study, "
                             "or --force to start over")
+
+    def _read_mapping(self, name: str, parse) -> dict:
+        """A kept JSON or YAML mapping; a missing, truncated or garbled one is a :func:`damaged` refusal."""
+        path = self.folder / name
+        try:
+            data = parse(path.read_text())
+        except Exception as exc:  # noqa: BLE001 - OSError, UnicodeError, JSON's and YAML's errors
+            raise damaged(path, exc) from None
+        if not isinstance(data, dict):
+            raise damaged(path, ValueError(f"not a mapping but {type(data).__name__}"))
+        return data
 
     # ---------------------------------------------------------------- writing
     def _write_manifest(self) -> None:
@@ -196,8 +202,10 @@ class KeptWork:
                 with np.load(path, allow_pickle=False) as data:
                     held = data["agents"].astype(np.int64)
                     diverged, kept_next = data["log/diverged_at"], data["next_episode"].astype(np.int64)
-            except (OSError, ValueError, KeyError) as exc:
-                raise UserError(f"--resume: kept file {path} is damaged ({exc}); delete it to run its agents again")
+                if not held.shape == diverged.shape == kept_next.shape or held.ndim != 1:
+                    raise ValueError("its arrays disagree in length")
+            except Exception as exc:  # noqa: BLE001 - zipfile, numpy, EOFError: a truncated or garbled file
+                raise damaged(path, exc) from None
             if held.size and (held.min() < 0 or held.max() >= len(agents)):
                 raise UserError(f"--resume: kept file {path} holds agents this study does not have")
             reach = np.where(diverged >= 0, totals[held], kept_next)
@@ -207,24 +215,55 @@ class KeptWork:
         for number, path in enumerate(pieces):
             try:
                 state = PopulationState.read(path)
-            except (OSError, ValueError, KeyError) as exc:
-                raise UserError(f"--resume: kept file {path} is damaged ({exc}); delete it to run its agents again")
+            except Exception as exc:  # noqa: BLE001 - as above
+                raise damaged(path, exc) from None
             chosen = source[state.agents] == number
             if chosen.any():
-                state.subset(chosen).restore(agents, log, next_episode, parts_folder=self.records_folder)
+                self._check_parts(state.record_parts)
+                try:
+                    state.subset(chosen).restore(agents, log, next_episode, parts_folder=self.records_folder)
+                except UserError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - a kept array of the wrong shape, a garbled row group
+                    where = self.records_folder if state.record_parts else path
+                    raise damaged(where, exc) from None
         restored = best > 0
         return Restored(agents=int(restored.sum()), finished=int((best >= totals).sum()),
                         episodes=int(np.minimum(next_episode, totals)[restored].sum()),
                         steps=int(log.agent_steps[restored].sum()))
 
 
+    def _check_parts(self, names: list[str]) -> None:
+        """Refuse (naming it) a record part file a kept state names that is missing or not Parquet."""
+        import pyarrow.parquet as pq
+
+        for name in names:
+            path = self.records_folder / name
+            try:
+                pq.ParquetFile(path).close()  # reads the footer: a truncated or garbage file fails here
+            except Exception as exc:  # noqa: BLE001 - OSError, ArrowInvalid
+                raise damaged(path, exc) from None
+
+
+def damaged(path: Path, exc: BaseException) -> UserError:
+    """The one-line refusal of a damaged piece of kept work, naming the file and the way out."""
+    from tdlab.excerpt import shorten
+
+    return UserError(f"--resume: the kept file {path} is damaged ({type(exc).__name__}: {shorten(str(exc), 80)}); "
+                     "run again with --force instead of --resume to discard the kept work and start over")
+
+
 class LocalCheckpoint:
     """Keeps the local engine's whole population, at most every ``every`` seconds (see ``run_agents``)."""
 
-    def __init__(self, kept: KeptWork, agents: list[Agent], log: EpisodeLog, every: float):
+    def __init__(self, kept: KeptWork, agents: list[Agent], log: EpisodeLog, every: float,
+                 next_episode: np.ndarray | None = None):
         self.kept, self.agents, self.log, self.every = kept, agents, log, every
         self.last = time.monotonic()
         self.saves = 0
+        # Where the kept work stands: where a resumed run starts (all of it is kept), else nowhere.
+        self.kept_at = (np.zeros(len(agents), dtype=np.int64) if next_episode is None
+                        else np.array(next_episode, dtype=np.int64))
 
     def due(self) -> bool:
         return time.monotonic() - self.last >= self.every
@@ -236,5 +275,16 @@ class LocalCheckpoint:
         state = PopulationState.capture(self.agents, self.log, next_episode, started, inline_records=False)
         self.kept.keep(LOCAL_PIECE, state)
         self.log.spill.remove_parts_except(self.kept.records_folder, state.record_parts)  # an earlier run's, copied
+        self.kept_at = np.array(next_episode, dtype=np.int64)
         self.last = time.monotonic()
         self.saves += 1
+
+    def finish(self, next_episode: np.ndarray) -> None:
+        """Keep the state the simulation ended with, unless it is kept already.
+
+        Called once the last agent has finished, whatever ``every`` says: from
+        then on nothing of the simulation can be lost, even if writing the run
+        folder fails (``--resume`` then writes it without simulating again).
+        """
+        if not np.array_equal(self.kept_at, next_episode):
+            self.save(next_episode)

@@ -106,12 +106,22 @@ class Results:
         return picked
 
     # ---------------------------------------------------------------- files
-    def save(self, directory: str | Path, force: bool = False, plots: bool = True) -> Path:
-        """Write the run folder (atomically) and, unless ``plots=False``, its figures.
+    def save(self, directory: str | Path, force: bool = False, plots: bool = True, *,
+             before_figures=None) -> Path:
+        """Write the run folder (its data atomically), then, unless ``plots=False``, its figures.
+
+        The data files are staged and renamed into place first; the figures
+        are drawn afterwards, from the folder's own files (as ``tdlab plot``
+        draws them).  So a failure while drawing never costs the data: it raises
+        :class:`~tdlab.errors.FiguresFailed` with the folder written and no
+        ``plots/`` in it, and ``tdlab plot DIR`` draws them again.
+        ``before_figures`` (if given) is called once the data is in place.
 
         Streamed records are written slice by slice into ``episodes.parquet``;
         afterwards ``episodes`` reads that file (lazily) instead of the records.
         """
+        from tdlab.stopping import pause_for_test
+
         with rundir.staged_folder(directory, force) as stage:
             (stage / rundir.CONFIG_FILE).write_text(yaml.safe_dump(self.config, sort_keys=False, allow_unicode=True))
             staged_episodes = stage / rundir.EPISODES_FILE
@@ -121,29 +131,47 @@ class Results:
                 shutil.copyfile(self._file.path, staged_episodes)
             else:
                 self.episodes.to_parquet(staged_episodes, index=False)
+            pause_for_test("final-write")  # TEST ONLY (tests/test_kill_resume.py): a no-op unless asked for
             self.agents.to_csv(stage / rundir.AGENTS_FILE, index=False)
             self.summary.to_csv(stage / rundir.SUMMARY_FILE, index=False)
             np.savez_compressed(stage / rundir.LEARNED_FILE, **self.learned)
             if self.snapshots:
                 np.savez_compressed(stage / rundir.SNAPSHOTS_FILE, **self.snapshots)
             (stage / rundir.RUN_FILE).write_text(json.dumps(self.run, indent=2))
-            if plots:
-                from tdlab.plots import plot_results
-
-                before = (self._rows, self._file)
-                if not self.episodes_loaded:
-                    self._rows, self._file = None, EpisodesFile(staged_episodes)  # the figures read the new file
-                try:
-                    plot_results(self, stage / rundir.PLOTS_DIR)
-                finally:
-                    self._rows, self._file = before
+        folder = Path(directory)
         if not self.episodes_loaded:
-            # From now on the table is the folder's file: a small one is read at once (as Results.load
-            # does), so these results stay whole if the folder is moved; a large one when asked for.
-            self._rows, self._file = None, EpisodesFile(Path(directory) / rundir.EPISODES_FILE)
-            if self._file.num_rows() <= EAGER_ROWS:
+            # From now on the table is the folder's file (the figures read it from there).
+            self._rows, self._file = None, EpisodesFile(folder / rundir.EPISODES_FILE)
+        try:
+            if plots:
+                if before_figures is not None:
+                    before_figures()
+                self.draw_figures(folder)
+        finally:
+            # A small table is read at once (as Results.load does), so these results stay whole
+            # if the folder is moved; a large one when asked for.
+            if not self.episodes_loaded and self._file.num_rows() <= EAGER_ROWS:
                 self.episodes  # noqa: B018 - read now
-        return Path(directory)
+        return folder
+
+    def draw_figures(self, directory: str | Path):
+        """Draw every figure into ``directory/plots`` of a written run folder (see :func:`tdlab.plots.plot_results`).
+
+        Any failure (a plotting library's error, a full disk) removes the
+        half-drawn ``plots/`` and raises :class:`~tdlab.errors.FiguresFailed`;
+        an interrupt removes it too.  The data files are never touched.
+        """
+        from tdlab.errors import FiguresFailed
+        from tdlab.plots import plot_results
+
+        folder = Path(directory) / rundir.PLOTS_DIR
+        try:
+            return plot_results(self, folder)
+        except BaseException as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            raise FiguresFailed(Path(directory), f"{type(exc).__name__}: {shorten(str(exc), 100)}") from exc
 
     @classmethod
     def load(cls, directory: str | Path, episodes: str = "auto") -> "Results":
