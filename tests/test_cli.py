@@ -147,14 +147,16 @@ def test_the_installed_command_prints_no_traceback(tmp_path):
 
 
 def test_an_interrupted_run_leaves_no_folder_that_looks_complete(tmp_path, monkeypatch):
-    import tdlab.plots
+    import tdlab.results.results as results_module
+    from tdlab.results import rundir
 
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(tdlab.plots, "plot_results", interrupt)  # interrupt while writing the folder
+    monkeypatch.setattr(results_module.np, "savez_compressed", interrupt)  # interrupt while writing the folder
     study = write_study(tmp_path / "study.yaml", tiny_linear_study(episodes=5, seeds=1))
     result = runner.invoke(app, ["run", str(study), "--out", str(tmp_path / "run")])
     assert result.exit_code == 130
-    assert "no run folder was written" in result.output
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.yaml"]  # no target, no staging folder
+    assert "no run folder was written" in result.output and "--resume" in result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "study.yaml"]  # no staging folder
+    assert not rundir.is_run_folder(tmp_path / "run") and rundir.holds_kept_work(tmp_path / "run")

@@ -57,8 +57,9 @@ def test_an_output_folder_that_cannot_be_written_is_refused_before_training(tmp_
     assert not list(tmp_path.glob(".*partial*"))
 
 
-def test_a_failure_to_write_the_run_folder_is_one_message_and_leaves_nothing(tmp_path, monkeypatch):
+def test_a_failure_to_write_the_run_folder_is_one_message_and_leaves_only_the_kept_work(tmp_path, monkeypatch):
     import tdlab.results.results as results_module
+    from tdlab.results import rundir
 
     def full_disk(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -66,9 +67,13 @@ def test_a_failure_to_write_the_run_folder_is_one_message_and_leaves_nothing(tmp
     monkeypatch.setattr(results_module.np, "savez_compressed", full_disk)
     study = tmp_path / "s.yaml"
     study.write_text(yaml.safe_dump(tiny_linear_study(episodes=2, seeds=1)))
-    output = refused(["run", str(study), "--out", str(tmp_path / "run"), "--no-plots"])
-    assert "cannot write the run folder (No space left on device)" in output
-    assert not (tmp_path / "run").exists() and not list(tmp_path.glob(".*partial*"))
+    result = runner.invoke(app, ["run", str(study), "--out", str(tmp_path / "run"), "--no-plots"])
+    assert result.exit_code == 1 and isinstance(result.exception, SystemExit), result.output
+    output = " ".join(result.output.split())
+    assert "writing the run folder failed (No space left on device)" in output and "--resume" in output
+    assert "nothing was written" not in output  # the kept work stays, and the message says where
+    assert not rundir.is_run_folder(tmp_path / "run") and rundir.holds_kept_work(tmp_path / "run")
+    assert not list(tmp_path.glob(".*partial*"))
 
 
 def test_an_output_folder_whose_name_looks_like_markup_is_printed_as_it_is(tmp_path):
