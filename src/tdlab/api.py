@@ -211,14 +211,13 @@ def work_kept(out: str | Path, doing: str, exc: BaseException):
     """The :class:`~tdlab.errors.WorkKept` for ``exc`` raised while ``doing`` (naming the kept work, if there is any)."""
     from tdlab.errors import UserError, WorkKept
     from tdlab.excerpt import shorten
-    from tdlab.results import rundir
+    from tdlab.executors.resume import kept_work_folder
 
-    kept = Path(out) / rundir.KEPT_DIR
     if isinstance(exc, OSError) and exc.strerror:
         cause = f"{exc.strerror}" + (f": {exc.filename}" if exc.filename else "")
     elif isinstance(exc, UserError):
         cause = str(exc)
     else:
         cause = f"{type(exc).__name__}: {exc}"
-    return WorkKept(f"{doing} failed ({shorten(cause, 120)})", kept if rundir.holds_kept_work(out) else None,
+    return WorkKept(f"{doing} failed ({shorten(cause, 120)})", kept_work_folder(out),
                     user_error=isinstance(exc, UserError))

@@ -211,7 +211,7 @@ def run(
             _mention_kept_work(target)
         raise typer.Exit(143 if isinstance(exc, Terminated) else 130)
     except WorkKept as exc:
-        console.print(f"[bold red]run failed:[/] {escape(shorten_message(exc.describe(_CONTINUE)))}", highlight=False)
+        console.print(f"[bold red]run failed:[/] {escape(_short(exc.describe(_CONTINUE)))}", highlight=False)
         raise typer.Exit(EXIT_BAD_INPUT if exc.user_error else EXIT_RUN_FAILED)
     except RunFailed as exc:
         console.print(f"[bold red]run failed:[/] {escape(str(exc))}", highlight=False)
@@ -241,7 +241,7 @@ def run(
                   "study: the compiled code is cached, so later runs start in seconds)")
     out.print(f"run folder: {target}", markup=False, highlight=False)  # paths are user text
     if figures_failed is not None:
-        console.print(f"[bold red]figures failed:[/] {escape(shorten_message(str(figures_failed)))}", highlight=False)
+        console.print(f"[bold red]figures failed:[/] {escape(_short(str(figures_failed)))}", highlight=False)
         raise typer.Exit(EXIT_RUN_FAILED)
     if plots:
         out.print(f"figures:    {target / rundir.PLOTS_DIR}", markup=False, highlight=False)
@@ -262,18 +262,18 @@ def _print_skipped(folder: Path) -> None:
 _CONTINUE = "continue with the same command and --resume"
 
 
-def shorten_message(message: str) -> str:
-    from tdlab.excerpt import shorten_message as shorten
+def _short(message: str) -> str:
+    from tdlab.excerpt import shorten_message
 
-    return shorten(message)
+    return shorten_message(message)
 
 
 def _mention_kept_work(target: Path) -> None:
-    from tdlab.results import rundir
+    from tdlab.executors.resume import kept_work_folder
 
-    if (target / rundir.KEPT_DIR).is_dir():
-        console.print(f"the finished work is kept in {escape(str(target / rundir.KEPT_DIR))}; {_CONTINUE}",
-                      highlight=False)
+    kept = kept_work_folder(target)
+    if kept is not None:
+        console.print(f"the finished work is kept in {escape(str(kept))}; {_CONTINUE}", highlight=False)
 
 
 @app.command()

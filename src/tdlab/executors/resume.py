@@ -54,6 +54,12 @@ FORMAT = 2  # 2: records stream to records/ and the states keep running statisti
 NOT_IN_RESULTS = ("description", "plots")
 
 
+def kept_work_folder(out_dir: str | Path) -> Path | None:
+    """``OUT/.tdlab-resume`` if it holds kept work a resume can start from (its manifest is written), else None."""
+    folder = Path(out_dir) / KEPT_DIR
+    return folder if (folder / MANIFEST_FILE).is_file() else None
+
+
 def source_fingerprint() -> str:
     """The hash of tdlab's source files as this process imported them (the numba cache's key too)."""
     from tdlab._compile_cache import SOURCE_FINGERPRINT
