@@ -208,7 +208,7 @@ def write_run_folder(results: Results, out: str | Path, *, plots: bool = True,
 
 
 def work_kept(out: str | Path, doing: str, exc: BaseException):
-    """The :class:`~tdlab.errors.WorkKept` for ``exc`` raised while ``doing`` (naming the kept work, if there is any)."""
+    """The :class:`~tdlab.errors.WorkKept` for ``exc`` raised while ``doing`` (naming the kept work, if any)."""
     from tdlab.errors import UserError, WorkKept
     from tdlab.excerpt import shorten
     from tdlab.executors.resume import kept_work_folder

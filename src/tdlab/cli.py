@@ -166,7 +166,7 @@ def run(
     from tdlab.errors import FiguresFailed, WorkKept
     from tdlab.stopping import Terminated, sigterm_interrupts
 
-    phase = ["simulation"]  # then "writing", then "figures": what an interrupt may have stopped
+    phase = ["simulation"]  # then "writing" (the data, then the figures): what an interrupt may have stopped
     figures_failed: FiguresFailed | None = None
     signals = ExitStack()
     signals.enter_context(sigterm_interrupts())  # SIGTERM unwinds like Ctrl-C until the folder is written
@@ -188,8 +188,7 @@ def run(
             results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status)
         phase[0] = "writing"
         with console.status("writing the run folder") as writing:
-            def drawing() -> None:
-                phase[0] = "figures"
+            def drawing() -> None:  # the data files are in place
                 writing.update("drawing the figures")
 
             # The target was checked above: empty, or holding only this run's kept work.

@@ -19,10 +19,15 @@ and beside it, in ``OUT/.tdlab-resume-records/`` (``rundir.KEPT_RECORDS_DIR``),
 the episode rows the local engine has streamed up to its last checkpoint, as
 Parquet part files (:mod:`tdlab.engine.spill`) that ``local.npz`` names; a
 resumed run copies the rows of the agents it restores into parts of its own,
-and its next checkpoint removes the parts no kept state names.
+and its next checkpoint removes the parts no kept state names.  When the last
+agent has finished, the local engine keeps its state once more (whatever
+``checkpoint_every`` says; a Ray run has kept every shard by then), so the
+whole simulation is kept before the run folder is written: if writing it
+fails, a resume finds nothing left to run and only writes the folder.
 
 ``tdlab run … --resume`` checks that the manifest and the study match the run
-asked for (refusing, and naming the first difference, otherwise), restores
+asked for (refusing, and naming the first difference, otherwise; a damaged
+kept file is refused naming it, see :func:`damaged`), restores
 every agent from the most advanced piece that holds it, and runs the rest.  An
 agent's future depends only on its kept state, so the resumed run ends with the
 same run folder as an uninterrupted one.  The folder is removed with the rest
@@ -137,7 +142,8 @@ class KeptWork:
     # ---------------------------------------------------------------- checking
     def check(self) -> None:
         """Refuse (UserError) kept work that belongs to another study, tdlab or seeds."""
-        kept, kept_study = self._read_mapping(MANIFEST_FILE, json.loads), self._read_mapping(STUDY_FILE, yaml.safe_load)
+        kept = self._read_mapping(MANIFEST_FILE, json.loads)
+        kept_study = self._read_mapping(STUDY_FILE, yaml.safe_load)
         now = self.identity
         where = f"--resume: the kept work in {self.folder}"
         if kept.get("format") != FORMAT:
@@ -231,13 +237,13 @@ class KeptWork:
                 except UserError:
                     raise
                 except Exception as exc:  # noqa: BLE001 - a kept array of the wrong shape, a garbled row group
-                    where = self.records_folder if state.record_parts else path
-                    raise damaged(where, exc) from None
+                    if state.record_parts:
+                        raise damaged(self.records_folder, exc, "the kept records in") from None
+                    raise damaged(path, exc) from None
         restored = best > 0
         return Restored(agents=int(restored.sum()), finished=int((best >= totals).sum()),
                         episodes=int(np.minimum(next_episode, totals)[restored].sum()),
                         steps=int(log.agent_steps[restored].sum()))
-
 
     def _check_parts(self, names: list[str]) -> None:
         """Refuse (naming it) a record part file a kept state names that is missing or not Parquet."""
@@ -251,11 +257,11 @@ class KeptWork:
                 raise damaged(path, exc) from None
 
 
-def damaged(path: Path, exc: BaseException) -> UserError:
+def damaged(path: Path, exc: BaseException, what: str = "the kept file") -> UserError:
     """The one-line refusal of a damaged piece of kept work, naming the file and the way out."""
     from tdlab.excerpt import shorten
 
-    return UserError(f"--resume: the kept file {path} is damaged ({type(exc).__name__}: {shorten(str(exc), 80)}); "
+    return UserError(f"--resume: {what} {path} is damaged ({type(exc).__name__}: {shorten(str(exc), 80)}); "
                      "run again with --force instead of --resume to discard the kept work and start over")
 
 
