@@ -8,7 +8,18 @@ prints that message and exits with status 2, without a traceback.
 
 
 class UserError(ValueError):
-    """Bad input from the user: a message that names the key and the value."""
+    """Bad input from the user: a message that names the key and the value.
+
+    The message is kept as the user will read it, wherever it is shown (the
+    CLI, a notebook, a log): one line of at most ``MAX_MESSAGE`` (300)
+    characters, cut in the middle if longer, with control characters escaped
+    (:func:`tdlab.excerpt.shorten_message`), since it may quote user text.
+    """
+
+    def __init__(self, message: object = "") -> None:
+        from tdlab.excerpt import shorten_message
+
+        super().__init__(shorten_message(str(message)))
 
 
 class RunFailed(RuntimeError):

@@ -32,9 +32,14 @@ from tdlab.features.random_units import ACTIVATIONS
 
 
 class Strict(BaseModel):
-    """A model that refuses unknown keys and never coerces across types silently."""
+    """A model that refuses unknown keys and never coerces across types silently.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    ``strict``: a number is a number: ``true`` or ``'100'`` where an int or a float
+    is expected is refused (pydantic's lax mode would read them as 1 and 100), and
+    an int field takes only an int (a float field takes an int too).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
@@ -114,7 +119,7 @@ class EnvSpec(BaseModel):
     module's code, which is why it must be written in the study file.
     """
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", frozen=True, strict=True)
 
     id: str
     max_episode_steps: Annotated[int, Field(ge=1)] | None = None
@@ -362,7 +367,7 @@ class Learner(Strict):
     default) or replace.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, strict=True)
 
     kind: Literal["linear", "tabular"]
     rule: Literal["q_learning", "sarsa", "expected_sarsa", "double_q", "true_online_sarsa"] = "q_learning"

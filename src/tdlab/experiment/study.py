@@ -272,6 +272,36 @@ def _location(loc: Iterable, raw: Any) -> tuple[str, int]:
 _TYPE_ERRORS = {"float_type", "float_parsing", "int_type", "int_parsing", "model_attributes_type", "dict_type"}
 
 
+def _not_a_number(kind: str, value: Any) -> str | None:
+    """What a strict int or float field says of a value that is not one, in the study's words.
+
+    The schema is strict (:class:`tdlab.experiment.config.Strict`): YAML's ``true``
+    and ``'100'`` are a boolean and a string, never the numbers 1 and 100.
+    """
+    if kind not in ("int_type", "float_type"):
+        return None
+    wanted = "a number (an integer)" if kind == "int_type" else "a number"
+    if isinstance(value, bool):
+        got = f"the boolean {str(value).lower()}"
+    elif isinstance(value, str):
+        got = f"the string {excerpt(value)}" + ("; write it without quotes" if _numeric_text(value) else "")
+    elif kind == "int_type" and isinstance(value, float):
+        return f"expected an integer, got {excerpt(value)}"
+    elif value is None:
+        got = "nothing (null)"
+    else:
+        got = f"a {type(value).__name__} ({excerpt(value)})"
+    return f"expected {wanted}, got {got}"
+
+
+def _numeric_text(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _describe(error: dict, raw: dict) -> str:
     where, _ = _location(error["loc"], raw)
     where = shorten(where, 80)  # a key is user text too
@@ -280,18 +310,30 @@ def _describe(error: dict, raw: dict) -> str:
         return f"{where}: unknown key"
     if kind == "missing":
         return f"{where}: required key is missing"
+    number = _not_a_number(kind, error.get("input"))
+    if number is not None:
+        return f"{where}: {number}"
     message = error["msg"]
     if message.startswith("Value error, "):
         message = message[len("Value error, "):]
     if not where:  # a check across keys: its message names them
         return message
     if kind == "value_error" and isinstance(error.get("input"), dict):
-        return f"{where}: {message}"
+        # A model's own check names its keys (``learner.traces: …``): no second ``learner:`` before it.
+        return message if message.startswith((f"{where}.", f"{where}:")) else f"{where}: {message}"
     return f"{where}: {message} (got {excerpt(error.get('input'))})"
 
 
-def validate(raw: dict, context: str = "") -> Study:
-    """A validated :class:`Study`, or a :class:`UserError` naming the first bad key."""
+@dataclass(frozen=True)
+class Problem:
+    """Why a study mapping is not a valid :class:`Study`: the dotted key it is at ("" for a check across keys) and the sentence."""
+
+    key: str
+    message: str
+
+
+def _validated(raw: dict) -> Study | Problem:
+    """A validated :class:`Study`, or the :class:`Problem` of the first bad key."""
     try:
         return Study.model_validate(raw)
     except ValidationError as exc:
@@ -302,7 +344,15 @@ def validate(raw: dict, context: str = "") -> Study:
         errors = relevant or errors
         # Prefer the error whose location goes deepest into what the user wrote.
         best = max(errors, key=lambda e: _location(e["loc"], raw)[1])
-        raise UserError(context + _describe(best, raw)) from None
+        return Problem(_location(best["loc"], raw)[0], _describe(best, raw))
+
+
+def validate(raw: dict, context: str = "") -> Study:
+    """A validated :class:`Study`, or a :class:`UserError` naming the first bad key."""
+    result = _validated(raw)
+    if isinstance(result, Problem):
+        raise UserError(context + result.message)
+    return result
 
 
 # ------------------------------------------------------------------- expanding
@@ -343,18 +393,45 @@ def _check_plot_hints(study: Study, grid_keys: list[str], cases: list) -> None:
                             f"(they vary: {choices})")
 
 
+def _design_is_well_formed(raw: dict) -> bool:
+    """Whether ``raw`` varies something through a grid of non-empty lists and/or a list of cases."""
+    grid, cases = raw.get("grid") or {}, raw.get("cases") or []
+    if not isinstance(grid, dict) or not isinstance(cases, list) or not (grid or cases):
+        return False
+    return all(isinstance(k, str) and isinstance(v, list) and v for k, v in grid.items())
+
+
+def _where(label_of_case: Any, values: dict[str, Any]) -> str:
+    """How a refusal names one configuration: its case's label and the values its case and the grid set."""
+    named = f" {excerpt(str(label_of_case), 50)}" if label_of_case is not None else ""
+    given = shorten(", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items()), 150)
+    return f"in configuration{named} ({given}): " if given else (f"in configuration{named}: " if named else "")
+
+
 def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Configuration]]:
     """Validate a study and cross its cases with its grid into configurations.
+
+    What is validated is what runs: each configuration, with its case's and its
+    grid values set, is checked against every rule (those across keys too: a
+    fixed ``traces: replacing`` with ``lambda`` given by the grid is a valid
+    study), and a refusal names that configuration.  A mistake in a key that
+    no case or grid value touches is the study's own and is reported as such, at
+    the first configuration; a study that varies nothing is validated as it is.
+    The returned :class:`Study` is the study itself, or, if only its
+    configurations are complete, the study with the first configuration's values.
 
     Configurations that resolve to the same settings (two cases an override
     made equal, or a study that lists one twice) run once: the first is kept,
     and ``notices`` (if given) receives a sentence naming the ones merged into it.
     """
-    study = validate(raw)
+    base = _validated(raw)
+    if isinstance(base, Problem) and not _design_is_well_formed(raw):
+        raise UserError(base.message)  # nothing varies (or the grid or cases are malformed): the study is what runs
     cases = raw.get("cases") or [{}]
     grid = raw.get("grid") or {}
     keys = list(grid)
-    _check_plot_hints(study, keys, raw.get("cases") or [])
+    if isinstance(base, Study):
+        _check_plot_hints(base, keys, raw.get("cases") or [])
     configurations: list[Configuration] = []
     seen: dict[str, Configuration] = {}
     merged: dict[int, list[str]] = {}
@@ -372,11 +449,17 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
                 if key.startswith("grid.") or key in ("grid", "cases", "seeds", "seed", "name"):
                     raise UserError(f"{key}: cannot be varied by a grid or a case")
                 set_dotted(resolved, key, copy.deepcopy(value))
-            where = ", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items())
-            config = validate(resolved, context=f"in configuration ({where}): " if where else "")
+            config = _validated(resolved)
+            if isinstance(config, Problem):
+                the_studys_own = (isinstance(base, Problem) and config == base and config.key
+                                  and not any(_related(config.key, k) for k in values))
+                raise UserError(config.message if the_studys_own else _where(label_of_case, values) + config.message)
+            if isinstance(base, Problem):  # the study is complete only with its configurations' values
+                base = validate({**resolved, "grid": raw.get("grid") or {}, "cases": raw.get("cases") or []})
+                _check_plot_hints(base, keys, raw.get("cases") or [])
             parts = [str(label_of_case)] if label_of_case is not None else []
             parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in zip(keys, combo)]
-            label = ", ".join(parts) or study.name
+            label = ", ".join(parts) or base.name
             fingerprint = repr(config.model_dump(mode="json"))
             if fingerprint in seen:
                 merged.setdefault(seen[fingerprint].index, []).append(label)
@@ -397,4 +480,5 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
             same = f" (and {others})" if others else ""
             notices.append(f"{len(labels) + 1} configurations resolve to the same settings as {kept!r}{same}: "
                            "it runs once")
-    return study, configurations
+    assert isinstance(base, Study)
+    return base, configurations
