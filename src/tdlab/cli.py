@@ -28,6 +28,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from tdlab.errors import RunFailed, UserError
+from tdlab.excerpt import printable  # user text (labels, names) reaches the terminal with its control codes escaped
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Value-based RL studies (tabular and linear Q-learning) run as compiled populations.")
@@ -81,7 +82,7 @@ def print_summary(summary) -> None:
         table.add_column("success train / test", justify="right")
     table.add_column("diverged", justify="right")
     for _, row in summary.iterrows():
-        cells = [escape(str(row["label"])), str(row["seeds"]),  # labels are user text, never markup
+        cells = [escape(printable(row["label"])), str(row["seeds"]),  # user text: no markup, no control codes
                  _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
                  _format(row["final_return_iqm"])]
         if has_test:
@@ -152,8 +153,8 @@ def run(
 
     n_agents = len(prepared.agents)
     for notice in prepared.notices:
-        console.print(f"[yellow]note:[/] {escape(notice)}", highlight=False)
-    console.print(f"[bold]{escape(prepared.study.name)}[/]: {len(prepared.configurations)} configurations × "
+        console.print(f"[yellow]note:[/] {escape(printable(notice))}", highlight=False)
+    console.print(f"[bold]{escape(printable(prepared.study.name))}[/]: {len(prepared.configurations)} configurations × "
                   f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine"
                   f"{', on Ray' if options.kind == 'ray' else ''})"
                   + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
@@ -303,7 +304,7 @@ def render(
         _fail(str(exc))
         return
 
-    table = Table(title=f"agent {agent} ({escape(str(trained.label))}), greedy", header_style="bold")
+    table = Table(title=f"agent {agent} ({escape(printable(trained.label))}), greedy", header_style="bold")
     for column in ("episode", "seed", "return", "steps"):
         table.add_column(column, justify="right")
     for i, episode in enumerate(recorded):
@@ -341,8 +342,8 @@ def export(
         size = f"tabular, {policy.n_states:,} states{grid}"
     else:
         size = f"linear, {policy.n_features:,} {policy.feature_summary}"
-    label = f" ({policy.label})" if policy.label else ""
-    out.print(f"wrote {out_file}: agent {policy.agent}{label} of {policy.study} on {policy.env_id}", soft_wrap=True,
+    label = f" ({printable(policy.label)})" if policy.label else ""
+    out.print(f"wrote {out_file}: agent {policy.agent}{label} of {printable(policy.study)} on {policy.env_id}", soft_wrap=True,
               markup=False, highlight=False)
     out.print(f"  {size} × {policy.n_actions} actions: {', '.join(policy.action_names)}", soft_wrap=True,
               markup=False, highlight=False)

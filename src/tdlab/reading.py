@@ -26,6 +26,7 @@ nesting depth before parsing (a fast bracket scan), and a UTF-8 check.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,18 @@ from tdlab.errors import UserError
 from tdlab.excerpt import excerpt, shorten
 from tdlab.runtime import json_depth_exceeds  # the policy reader's check: one implementation
 
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: ~10× faster, same results
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml when present: ~10× faster, same results
+    """PyYAML's safe loader, reading ``1e-3`` as the number YAML 1.2 (and every JSON reader) makes it.
+
+    YAML 1.1 wants a dot in a float (``1.0e-3``), so PyYAML reads ``alpha: 1e-3``
+    as the string ``'1e-3'``; the schema takes no string for a number, so a
+    study would be refused for the most common way to write a step size.
+    """
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+                              list("-+0123456789"))
+_LOADER = _Loader
 
 
 @dataclass(frozen=True)
@@ -75,6 +87,8 @@ def read_bytes(path: str | Path, limits: Limits, what: str) -> bytes:
         raise UserError(f"{path}: is a folder, not a {what}") from None
     except OSError as exc:
         raise UserError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    except ValueError:  # a NUL character in the name (possible from Python, not from a shell)
+        raise UserError(f"{excerpt(str(path))}: cannot read the {what} (the name holds a NUL character)") from None
     if len(data) > limits.max_bytes:
         raise UserError(f"{path}: the {what} is larger than {size_text(limits.max_bytes)}, the limit for a {what}")
     return data

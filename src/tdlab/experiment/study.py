@@ -8,6 +8,7 @@ overrides, and ``expand`` crosses ``cases`` with ``grid`` into the list of
 from __future__ import annotations
 
 import copy
+import difflib
 import itertools
 from dataclasses import dataclass
 from importlib import resources
@@ -64,11 +65,18 @@ def read_study(source: str | Path | dict | Study) -> dict:
     text = str(source)
     path = Path(text)
     presets = _preset_files()
-    if text in presets and not path.exists():
+    try:
+        exists = path.exists()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte: not a file, then
+        exists = False
+    if text in presets and not exists:
         return _parse_yaml(presets[text].read_text(), f"preset {text}")
-    if path.suffix in (".yaml", ".yml") or path.exists():
+    if path.suffix in (".yaml", ".yml") or exists:
         return _parse_yaml(read_text(path, STUDY_LIMITS, "study file"), text)
-    raise UserError(f"unknown preset or file '{text}' (presets: {', '.join(sorted(presets))})")
+    close = difflib.get_close_matches(text, sorted(presets), n=3)
+    hint = f"did you mean {', '.join(close)}? " if close else ""
+    # The seventeen presets' names alone are longer than a message may be: name the command that lists them.
+    raise UserError(f"unknown preset or file {excerpt(text, 120)} ({hint}`tdlab presets` lists the presets)")
 
 
 # ------------------------------------------------------------------- overrides
@@ -332,8 +340,8 @@ class Problem:
     message: str
 
 
-def _validated(raw: dict) -> Study | Problem:
-    """A validated :class:`Study`, or the :class:`Problem` of the first bad key."""
+def _validated(raw: dict) -> Study | list[Problem]:
+    """A validated :class:`Study`, or its problems, the one to report first."""
     try:
         return Study.model_validate(raw)
     except ValidationError as exc:
@@ -344,14 +352,15 @@ def _validated(raw: dict) -> Study | Problem:
         errors = relevant or errors
         # Prefer the error whose location goes deepest into what the user wrote.
         best = max(errors, key=lambda e: _location(e["loc"], raw)[1])
-        return Problem(_location(best["loc"], raw)[0], _describe(best, raw))
+        errors = [best] + [e for e in errors if e is not best]
+        return [Problem(_location(e["loc"], raw)[0], _describe(e, raw)) for e in errors]
 
 
 def validate(raw: dict, context: str = "") -> Study:
     """A validated :class:`Study`, or a :class:`UserError` naming the first bad key."""
     result = _validated(raw)
-    if isinstance(result, Problem):
-        raise UserError(context + result.message)
+    if not isinstance(result, Study):
+        raise UserError(context + result[0].message)
     return result
 
 
@@ -425,8 +434,10 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
     and ``notices`` (if given) receives a sentence naming the ones merged into it.
     """
     base = _validated(raw)
-    if isinstance(base, Problem) and not _design_is_well_formed(raw):
-        raise UserError(base.message)  # nothing varies (or the grid or cases are malformed): the study is what runs
+    if not isinstance(base, Study) and not _design_is_well_formed(raw):
+        # Nothing varies, or the grid or the cases are malformed (then that is what to say first).
+        design = [p for p in base if p.key.split(".")[0] in ("grid", "cases")]
+        raise UserError((design or base)[0].message)
     cases = raw.get("cases") or [{}]
     grid = raw.get("grid") or {}
     keys = list(grid)
@@ -450,11 +461,13 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
                     raise UserError(f"{key}: cannot be varied by a grid or a case")
                 set_dotted(resolved, key, copy.deepcopy(value))
             config = _validated(resolved)
-            if isinstance(config, Problem):
-                the_studys_own = (isinstance(base, Problem) and config == base and config.key
-                                  and not any(_related(config.key, k) for k in values))
-                raise UserError(config.message if the_studys_own else _where(label_of_case, values) + config.message)
-            if isinstance(base, Problem):  # the study is complete only with its configurations' values
+            if not isinstance(config, Study):
+                problem = config[0]
+                # The study's own mistake: the study has it too, in a key this configuration does not set.
+                the_studys_own = (not isinstance(base, Study) and problem in base and problem.key
+                                  and not any(_related(problem.key, k) for k in values))
+                raise UserError(problem.message if the_studys_own else _where(label_of_case, values) + problem.message)
+            if not isinstance(base, Study):  # the study is complete only with its configurations' values
                 base = validate({**resolved, "grid": raw.get("grid") or {}, "cases": raw.get("cases") or []})
                 _check_plot_hints(base, keys, raw.get("cases") or [])
             parts = [str(label_of_case)] if label_of_case is not None else []
