@@ -334,7 +334,10 @@ def _describe(error: dict, raw: dict) -> str:
 
 @dataclass(frozen=True)
 class Problem:
-    """Why a study mapping is not a valid :class:`Study`: the dotted key it is at ("" for a check across keys) and the sentence."""
+    """Why a study mapping is not a valid :class:`Study`.
+
+    ``key`` is the dotted key the problem is at ("" for a check across keys), ``message`` the sentence.
+    """
 
     key: str
     message: str
@@ -410,9 +413,9 @@ def _design_is_well_formed(raw: dict) -> bool:
     return all(isinstance(k, str) and isinstance(v, list) and v for k, v in grid.items())
 
 
-def _where(label_of_case: Any, values: dict[str, Any]) -> str:
-    """How a refusal names one configuration: its case's label and the values its case and the grid set."""
-    named = f" {excerpt(str(label_of_case), 50)}" if label_of_case is not None else ""
+def _where(label: Any, values: dict[str, Any]) -> str:
+    """How a refusal names one configuration: its case's label (if given) and the values its case and the grid set."""
+    named = f" {excerpt(str(label), 50)}" if label is not None else ""
     given = shorten(", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items()), 150)
     return f"in configuration{named} ({given}): " if given else (f"in configuration{named}: " if named else "")
 
@@ -450,7 +453,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
         if not isinstance(case, dict):
             raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {excerpt(case)}")
         case = dict(case)
-        label_of_case = case.pop("label", None)
+        label_of_case = given_label = case.pop("label", None)
         if raw.get("cases") and label_of_case is None:
             label_of_case = case_label(case, case_index)
         for combo in itertools.product(*(grid[k] for k in keys)):
@@ -466,7 +469,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
                 # The study's own mistake: the study has it too, in a key this configuration does not set.
                 the_studys_own = (not isinstance(base, Study) and problem in base and problem.key
                                   and not any(_related(problem.key, k) for k in values))
-                raise UserError(problem.message if the_studys_own else _where(label_of_case, values) + problem.message)
+                raise UserError(problem.message if the_studys_own else _where(given_label, values) + problem.message)
             if not isinstance(base, Study):  # the study is complete only with its configurations' values
                 base = validate({**resolved, "grid": raw.get("grid") or {}, "cases": raw.get("cases") or []})
                 _check_plot_hints(base, keys, raw.get("cases") or [])
