@@ -298,7 +298,8 @@ def _not_a_number(kind: str, value: Any) -> str | None:
     elif value is None:
         got = "nothing (null)"
     else:
-        got = f"a {type(value).__name__} ({excerpt(value)})"
+        name = type(value).__name__  # a list, a mapping, or a NumPy scalar (np.int64: pass int(…))
+        got = f"{'an' if name[0] in 'aeiou' else 'a'} {name} ({excerpt(value)})"
     return f"expected {wanted}, got {got}"
 
 
