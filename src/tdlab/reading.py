@@ -37,6 +37,7 @@ from tdlab.errors import UserError
 from tdlab.excerpt import excerpt, shorten
 from tdlab.runtime import json_depth_exceeds  # the policy reader's check: one implementation
 
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml when present: ~10× faster, same results
     """PyYAML's safe loader, reading ``1e-3`` as the number YAML 1.2 (and every JSON reader) makes it.
 

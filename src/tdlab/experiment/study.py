@@ -73,10 +73,26 @@ def read_study(source: str | Path | dict | Study) -> dict:
         return _parse_yaml(presets[text].read_text(), f"preset {text}")
     if path.suffix in (".yaml", ".yml") or exists:
         return _parse_yaml(read_text(path, STUDY_LIMITS, "study file"), text)
-    close = difflib.get_close_matches(text, sorted(presets), n=3)
-    hint = f"did you mean {', '.join(close)}? " if close else ""
-    # The seventeen presets' names alone are longer than a message may be: name the command that lists them.
-    raise UserError(f"unknown preset or file {excerpt(text, 120)} ({hint}`tdlab presets` lists the presets)")
+    raise UserError(_unknown_source(text, sorted(presets)))
+
+
+def _unknown_source(text: str, presets: list[str]) -> str:
+    """The refusal of a name that is neither a preset nor a file: the close names, or as many presets as fit.
+
+    Every preset's name would be longer than a message may be, so the list ends
+    with how many more there are and the command that lists them all.
+    """
+    head = f"unknown preset or file {excerpt(text, 80)}"
+    close = difflib.get_close_matches(text, presets, n=3)
+    if close:
+        return f"{head}: did you mean {', '.join(close)}? (`tdlab presets` lists all {len(presets)})"
+    shown: list[str] = []
+    for name in presets:
+        if len(head) + len(", ".join([*shown, name])) > 200:
+            break
+        shown.append(name)
+    more = f" and {len(presets) - len(shown)} more" if len(shown) < len(presets) else ""
+    return f"{head}; presets: {', '.join(shown)}{more} (`tdlab presets` lists them)"
 
 
 # ------------------------------------------------------------------- overrides
