@@ -8,6 +8,7 @@ overrides, and ``expand`` crosses ``cases`` with ``grid`` into the list of
 from __future__ import annotations
 
 import copy
+import difflib
 import itertools
 from dataclasses import dataclass
 from importlib import resources
@@ -64,11 +65,34 @@ def read_study(source: str | Path | dict | Study) -> dict:
     text = str(source)
     path = Path(text)
     presets = _preset_files()
-    if text in presets and not path.exists():
+    try:
+        exists = path.exists()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte: not a file, then
+        exists = False
+    if text in presets and not exists:
         return _parse_yaml(presets[text].read_text(), f"preset {text}")
-    if path.suffix in (".yaml", ".yml") or path.exists():
+    if path.suffix in (".yaml", ".yml") or exists:
         return _parse_yaml(read_text(path, STUDY_LIMITS, "study file"), text)
-    raise UserError(f"unknown preset or file '{text}' (presets: {', '.join(sorted(presets))})")
+    raise UserError(_unknown_source(text, sorted(presets)))
+
+
+def _unknown_source(text: str, presets: list[str]) -> str:
+    """The refusal of a name that is neither a preset nor a file: the close names, or as many presets as fit.
+
+    Every preset's name would be longer than a message may be, so the list ends
+    with how many more there are and the command that lists them all.
+    """
+    head = f"unknown preset or file {excerpt(text, 80)}"
+    close = difflib.get_close_matches(text, presets, n=3)
+    if close:
+        return f"{head}: did you mean {', '.join(close)}? (`tdlab presets` lists all {len(presets)})"
+    shown: list[str] = []
+    for name in presets:
+        if len(head) + len(", ".join([*shown, name])) > 200:
+            break
+        shown.append(name)
+    more = f" and {len(presets) - len(shown)} more" if len(shown) < len(presets) else ""
+    return f"{head}; presets: {', '.join(shown)}{more} (`tdlab presets` lists them)"
 
 
 # ------------------------------------------------------------------- overrides
@@ -272,6 +296,37 @@ def _location(loc: Iterable, raw: Any) -> tuple[str, int]:
 _TYPE_ERRORS = {"float_type", "float_parsing", "int_type", "int_parsing", "model_attributes_type", "dict_type"}
 
 
+def _not_a_number(kind: str, value: Any) -> str | None:
+    """What a strict int or float field says of a value that is not one, in the study's words.
+
+    The schema is strict (:class:`tdlab.experiment.config.Strict`): YAML's ``true``
+    and ``'100'`` are a boolean and a string, never the numbers 1 and 100.
+    """
+    if kind not in ("int_type", "float_type"):
+        return None
+    wanted = "a number (an integer)" if kind == "int_type" else "a number"
+    if isinstance(value, bool):
+        got = f"the boolean {str(value).lower()}"
+    elif isinstance(value, str):
+        got = f"the string {excerpt(value)}" + ("; write it without quotes" if _numeric_text(value) else "")
+    elif kind == "int_type" and isinstance(value, float):
+        return f"expected an integer, got {excerpt(value)}"
+    elif value is None:
+        got = "nothing (null)"
+    else:
+        name = type(value).__name__  # a list, a mapping, or a NumPy scalar (np.int64: pass int(…))
+        got = f"{'an' if name[0] in 'aeiou' else 'a'} {name} ({excerpt(value)})"
+    return f"expected {wanted}, got {got}"
+
+
+def _numeric_text(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _describe(error: dict, raw: dict) -> str:
     where, _ = _location(error["loc"], raw)
     where = shorten(where, 80)  # a key is user text too
@@ -280,18 +335,33 @@ def _describe(error: dict, raw: dict) -> str:
         return f"{where}: unknown key"
     if kind == "missing":
         return f"{where}: required key is missing"
+    number = _not_a_number(kind, error.get("input"))
+    if number is not None:
+        return f"{where}: {number}"
     message = error["msg"]
     if message.startswith("Value error, "):
         message = message[len("Value error, "):]
     if not where:  # a check across keys: its message names them
         return message
     if kind == "value_error" and isinstance(error.get("input"), dict):
-        return f"{where}: {message}"
+        # A model's own check names its keys (``learner.traces: …``): no second ``learner:`` before it.
+        return message if message.startswith((f"{where}.", f"{where}:")) else f"{where}: {message}"
     return f"{where}: {message} (got {excerpt(error.get('input'))})"
 
 
-def validate(raw: dict, context: str = "") -> Study:
-    """A validated :class:`Study`, or a :class:`UserError` naming the first bad key."""
+@dataclass(frozen=True)
+class Problem:
+    """Why a study mapping is not a valid :class:`Study`.
+
+    ``key`` is the dotted key the problem is at ("" for a check across keys), ``message`` the sentence.
+    """
+
+    key: str
+    message: str
+
+
+def _validated(raw: dict) -> Study | list[Problem]:
+    """A validated :class:`Study`, or its problems, the one to report first."""
     try:
         return Study.model_validate(raw)
     except ValidationError as exc:
@@ -302,7 +372,16 @@ def validate(raw: dict, context: str = "") -> Study:
         errors = relevant or errors
         # Prefer the error whose location goes deepest into what the user wrote.
         best = max(errors, key=lambda e: _location(e["loc"], raw)[1])
-        raise UserError(context + _describe(best, raw)) from None
+        errors = [best] + [e for e in errors if e is not best]
+        return [Problem(_location(e["loc"], raw)[0], _describe(e, raw)) for e in errors]
+
+
+def validate(raw: dict, context: str = "") -> Study:
+    """A validated :class:`Study`, or a :class:`UserError` naming the first bad key."""
+    result = _validated(raw)
+    if not isinstance(result, Study):
+        raise UserError(context + result[0].message)
+    return result
 
 
 # ------------------------------------------------------------------- expanding
@@ -343,18 +422,47 @@ def _check_plot_hints(study: Study, grid_keys: list[str], cases: list) -> None:
                             f"(they vary: {choices})")
 
 
+def _design_is_well_formed(raw: dict) -> bool:
+    """Whether ``raw`` varies something through a grid of non-empty lists and/or a list of cases."""
+    grid, cases = raw.get("grid") or {}, raw.get("cases") or []
+    if not isinstance(grid, dict) or not isinstance(cases, list) or not (grid or cases):
+        return False
+    return all(isinstance(k, str) and isinstance(v, list) and v for k, v in grid.items())
+
+
+def _where(label: Any, values: dict[str, Any]) -> str:
+    """How a refusal names one configuration: its case's label (if given) and the values its case and the grid set."""
+    named = f" {excerpt(str(label), 50)}" if label is not None else ""
+    given = shorten(", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items()), 150)
+    return f"in configuration{named} ({given}): " if given else (f"in configuration{named}: " if named else "")
+
+
 def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Configuration]]:
     """Validate a study and cross its cases with its grid into configurations.
+
+    What is validated is what runs: each configuration, with its case's and its
+    grid values set, is checked against every rule (those across keys too: a
+    fixed ``traces: replacing`` with ``lambda`` given by the grid is a valid
+    study), and a refusal names that configuration.  A mistake in a key that
+    no case or grid value touches is the study's own and is reported as such, at
+    the first configuration; a study that varies nothing is validated as it is.
+    The returned :class:`Study` is the study itself, or, if only its
+    configurations are complete, the study with the first configuration's values.
 
     Configurations that resolve to the same settings (two cases an override
     made equal, or a study that lists one twice) run once: the first is kept,
     and ``notices`` (if given) receives a sentence naming the ones merged into it.
     """
-    study = validate(raw)
+    base = _validated(raw)
+    if not isinstance(base, Study) and not _design_is_well_formed(raw):
+        # Nothing varies, or the grid or the cases are malformed (then that is what to say first).
+        design = [p for p in base if p.key.split(".")[0] in ("grid", "cases")]
+        raise UserError((design or base)[0].message)
     cases = raw.get("cases") or [{}]
     grid = raw.get("grid") or {}
     keys = list(grid)
-    _check_plot_hints(study, keys, raw.get("cases") or [])
+    if isinstance(base, Study):
+        _check_plot_hints(base, keys, raw.get("cases") or [])
     configurations: list[Configuration] = []
     seen: dict[str, Configuration] = {}
     merged: dict[int, list[str]] = {}
@@ -362,7 +470,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
         if not isinstance(case, dict):
             raise UserError(f"cases.{case_index}: expected a mapping of dotted keys to values, got {excerpt(case)}")
         case = dict(case)
-        label_of_case = case.pop("label", None)
+        label_of_case = given_label = case.pop("label", None)
         if raw.get("cases") and label_of_case is None:
             label_of_case = case_label(case, case_index)
         for combo in itertools.product(*(grid[k] for k in keys)):
@@ -372,11 +480,19 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
                 if key.startswith("grid.") or key in ("grid", "cases", "seeds", "seed", "name"):
                     raise UserError(f"{key}: cannot be varied by a grid or a case")
                 set_dotted(resolved, key, copy.deepcopy(value))
-            where = ", ".join(f"{k}={excerpt(readable(v))}" for k, v in values.items())
-            config = validate(resolved, context=f"in configuration ({where}): " if where else "")
+            config = _validated(resolved)
+            if not isinstance(config, Study):
+                problem = config[0]
+                # The study's own mistake: the study has it too, in a key this configuration does not set.
+                the_studys_own = (not isinstance(base, Study) and problem in base and problem.key
+                                  and not any(_related(problem.key, k) for k in values))
+                raise UserError(problem.message if the_studys_own else _where(given_label, values) + problem.message)
+            if not isinstance(base, Study):  # the study is complete only with its configurations' values
+                base = validate({**resolved, "grid": raw.get("grid") or {}, "cases": raw.get("cases") or []})
+                _check_plot_hints(base, keys, raw.get("cases") or [])
             parts = [str(label_of_case)] if label_of_case is not None else []
             parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in zip(keys, combo)]
-            label = ", ".join(parts) or study.name
+            label = ", ".join(parts) or base.name
             fingerprint = repr(config.model_dump(mode="json"))
             if fingerprint in seen:
                 merged.setdefault(seen[fingerprint].index, []).append(label)
@@ -397,4 +513,5 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
             same = f" (and {others})" if others else ""
             notices.append(f"{len(labels) + 1} configurations resolve to the same settings as {kept!r}{same}: "
                            "it runs once")
-    return study, configurations
+    assert isinstance(base, Study)
+    return base, configurations
