@@ -286,3 +286,17 @@ def test_a_damaged_run_folder_is_refused_naming_the_damaged_file(tmp_path):
     message = refusal(["export", str(tmp_path / "damaged-learned.npz"), "--agent", "0",
                           "--out", str(tmp_path / "p.json")])
     assert "learned.npz" in message and not (tmp_path / "p.json").exists()
+
+
+def test_a_pipe_or_a_device_as_a_study_or_map_file_is_refused_at_once(tmp_path):
+    """A FIFO with no writer would block the reader forever, and a device would stream without end."""
+    import os
+
+    fifo = tmp_path / "study.yaml"
+    os.mkfifo(fifo)
+    message = refusal(["run", str(fifo), "--out", str(tmp_path / "out")])
+    assert "not a regular file" in message
+    for path in (fifo, "/dev/zero"):
+        with pytest.raises(UserError, match="not a regular file"):
+            read_yaml(path, MAP_LIMITS, "map file")
+    assert not (tmp_path / "out").exists()

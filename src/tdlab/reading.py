@@ -26,7 +26,9 @@ nesting depth before parsing (a fast bracket scan), and a UTF-8 check.
 from __future__ import annotations
 
 import json
+import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -82,12 +84,23 @@ def read_bytes(path: str | Path, limits: Limits, what: str) -> bytes:
     """The bytes of ``path``, refusing a file larger than ``limits.max_bytes`` before reading it whole."""
     path = Path(path)
     try:
-        with open(path, "rb") as handle:
+        # Non-blocking, and only a regular file: a FIFO or a device would otherwise wait (or stream) forever.
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with open(descriptor, "rb") as handle:
+            status = os.fstat(handle.fileno())
+            if stat.S_ISDIR(status.st_mode):
+                raise IsADirectoryError
+            if not stat.S_ISREG(status.st_mode):
+                raise UserError(f"{excerpt(str(path))}: is not a regular file (a pipe or a device); give a {what}")
+            if status.st_size > limits.max_bytes:
+                raise UserError(f"{path}: the {what} is larger than {size_text(limits.max_bytes)}, the limit for a {what}")
             data = handle.read(limits.max_bytes + 1)
     except IsADirectoryError:
         raise UserError(f"{path}: is a folder, not a {what}") from None
     except OSError as exc:
         raise UserError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    except UserError:
+        raise
     except ValueError:  # a NUL character in the name (possible from Python, not from a shell)
         raise UserError(f"{excerpt(str(path))}: cannot read the {what} (the name holds a NUL character)") from None
     if len(data) > limits.max_bytes:
