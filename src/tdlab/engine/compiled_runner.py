@@ -19,7 +19,7 @@ import numpy as np
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.assemble import kernel_module
 from tdlab.engine.episodes import engine_index
-from tdlab.engine.kernel import interleaved_order
+from tdlab.engine.kernel import run_blocks, thread_blocks
 from tdlab.engine.parts import gather, parts_of, stack
 from tdlab.envs.compiled import CompiledEnv
 from tdlab.exploration import schedules
@@ -85,7 +85,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     total = int(n_total.max())
     diverged_at = log.diverged_at[rows].copy()
     step = max(1, -(-total // chunks))
-    order = interleaved_order(n, numba.get_num_threads())
+    blocks = thread_blocks(n, numba.get_num_threads())
     n_stats = len(env.stats)
 
     def run_chunk(start: int, stop: int) -> int:
@@ -96,12 +96,12 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         length = np.zeros((n, width), dtype=np.int64)
         eps_out = np.full((n, width), np.nan)
         stats_out = np.full((n, width, n_stats), np.nan)
-        kernel.run_population(
+        run_blocks(blocks, lambda block: kernel.run_population(
             start, stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
             scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w,
             gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
-            rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
-        )  # fmt: skip
+            rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, block, n_total,
+        ))  # fmt: skip
         if width == 0:
             return 0
         # An episode that did not run (an agent that ended or diverged) stays NaN in the window.

@@ -89,7 +89,7 @@ def rule_views(arrays, i):
 
 # LOOP: everything below is the same in every assembled kernel.
 import numpy as np  # noqa: E402
-from numba import njit, prange  # noqa: E402,F811
+from numba import njit  # noqa: E402,F811
 
 from tdlab.engine.episodes import EVAL, TRAIN, episode_slot  # noqa: E402
 from tdlab.engine.random import copy_state  # noqa: E402
@@ -185,24 +185,28 @@ def run_agent(
     return diverged
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True, nogil=True)
 def run_population(
     ep_start, ep_stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
     scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w,
     gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
-    rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, n_total,
+    rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, block, n_total,
 ):  # fmt: skip
-    """Run episodes ``[ep_start, ep_stop)`` of every agent not yet diverged (arrays lead with the agent).
+    """Run episodes ``[ep_start, ep_stop)`` of the agents in ``block`` not yet diverged (arrays lead with the agent).
 
     The record arrays are the chunk's window: column ``j`` is episode
-    ``ep_start + j``.  ``prange`` hands each thread one contiguous block of
-    iterations; ``order`` (see :func:`tdlab.engine.kernel.interleaved_order`)
-    maps iteration k to an agent so that every block holds a mix of
-    configurations and the threads finish together.  ``n_total[i]`` is agent
-    i's number of engine episodes.
+    ``ep_start + j``.  ``block`` is one thread's share of the agents (see
+    :func:`tdlab.engine.kernel.thread_blocks`): the caller runs one call per
+    thread at once (compiled with ``nogil``, so the calls run in parallel), and
+    no two blocks share an agent, so each agent's rows are written by one
+    thread only.  ``n_total[i]`` is agent i's number of engine episodes.
+
+    The threads are Python's, not a numba ``prange``: the parallel loop cost
+    seconds of compile time per kernel and bought nothing a static split of the
+    agents over threads does not give.
     """
-    for k in prange(order.shape[0]):
-        i = order[k]
+    for k in range(block.shape[0]):
+        i = block[k]
         if diverged_at[i] >= 0:
             continue
         stop = min(ep_stop, n_total[i])
@@ -221,5 +225,6 @@ def run_population(
             make_input(agent_w, F, obs_dim), np.zeros(agent_w.shape[0]), np.zeros(agent_w.shape[0]), np.zeros(N_STATS),
             rule_scratch(agent_w.shape[0]), trace_new(agent_w, USES_TRACES),  # Z: zero-size without traces
         )  # fmt: skip
-        rng[i][:] = agent_rng
-        eval_rng[i][:] = agent_eval_rng
+        for j in range(agent_rng.shape[0]):  # element by element: a slice assignment compiles numba's shape-error text
+            rng[i, j] = agent_rng[j]
+            eval_rng[i, j] = agent_eval_rng[j]

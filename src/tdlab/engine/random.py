@@ -55,12 +55,12 @@ def env_seed(root_seed: int, seed_index: int, stream: int = STREAM_ENV_SEED) -> 
     return int(child_sequence(root_seed, seed_index, stream).generate_state(1, np.uint32)[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rotl(x, k):
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def next_u64(s):
     """Advance the xoshiro256** state ``s`` (uint64[4]) and return 64 random bits."""
     result = _rotl(s[1] * np.uint64(5), 7) * np.uint64(9)
@@ -74,20 +74,20 @@ def next_u64(s):
     return result
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def uniform(s):
     """A float64 uniform on [0, 1) with 53 random bits."""
     return float(next_u64(s) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def integer(s, n):
     """A uniform integer in ``[0, n)``."""
     k = int(uniform(s) * n)
     return k if k < n else n - 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def copy_state(s):
     """A private copy of a generator state, for a loop that writes it back when it ends.
 

@@ -67,21 +67,21 @@ def make_params(sutton_barto_reward: bool = False) -> np.ndarray:
     return params
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def reset(params, state, rng):
     """Draw a start state in place: each variable uniform in (−0.05, 0.05)."""
     for j in range(STATE_DIM):
         state[j] = -RESET_HIGH + 2.0 * RESET_HIGH * uniform(rng)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def observe(state, obs):
     """The observation Gymnasium returns: the float64 state rounded to float32."""
     for j in range(OBS_DIM):
         obs[j] = np.float64(np.float32(state[j]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step(params, state, action):
     """Advance ``state`` in place by one Euler step; return ``(reward, terminated)``."""
     x = state[0]
@@ -121,24 +121,24 @@ def step(params, state, action):
 STATS = ()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_reset(params, state, obs, rng):
     reset(params, state, rng)
     observe(state, obs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_step(params, state, action, obs):
     reward, terminated = step(params, state, action)
     observe(state, obs)
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_reset(params, state, stats):
     pass
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_update(params, state, terminated, stats):
     pass

@@ -56,18 +56,18 @@ def n_states_of(kwargs: dict) -> int:
     return int(kwargs.get("n_states", 10))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def reset(params, state, rng):
     """Every episode starts in state 0 (``rng`` is unused: the chain is deterministic)."""
     state[0] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def observe(state, obs):
     obs[0] = state[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step(params, state, action):
     """Move left or right; return ``(reward, terminated)``."""
     goal = params[P_N_STATES] - 1.0
@@ -88,25 +88,25 @@ def step(params, state, action):
 # named in ``STATS``.  The engine's kernel for a study calls these directly.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_reset(params, state, obs, rng):
     reset(params, state, rng)
     observe(state, obs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_step(params, state, action, obs):
     reward, terminated = step(params, state, action)
     observe(state, obs)
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_reset(params, state, stats):
     stats[0] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_update(params, state, terminated, stats):
     """``success``: the episode ended at the goal."""
     if terminated:

@@ -195,24 +195,24 @@ class MaximizationBiasEnv(gym.Env):
 # The contract every compiled environment fulfils (see ``tdlab.envs.compiled``).
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_reset(params, state, obs, rng):
     reset(params, state, rng)
     observe(params, state, obs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_step(params, state, action, obs):
     reward, terminated = step(params, state, action)
     observe(params, state, obs)
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_reset(params, state, stats):
     stats_reset(params, state, stats)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_update(params, state, terminated, stats):
     stats_update(params, state, terminated, stats)

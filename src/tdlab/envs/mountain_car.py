@@ -133,13 +133,13 @@ def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6,
     return params
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def potential_energy(block, x):
     """U(x) = GRAVITY · h(x) / 1.35: the law of motion's potential energy per unit mass."""
     return GRAVITY * terrains.height(block, x) / terrains.SLOPE_SCALE
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def potential(params, position, velocity):
     """Φ(x, v) = scale · (v²/2 + U(x) − U_min) / (U(goal) − U_min)."""
     p = P_POTENTIAL
@@ -175,21 +175,21 @@ def make_hills_params(terrain=terrains.DEFAULT_HILLS, min_position=None, max_pos
                        potential_gamma=potential_gamma, terminate_at_goal=terminate_at_goal, **merged)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def reset(params, state, rng):
     """Position uniform in [−0.6, −0.4], velocity 0."""
     state[0] = RESET_LOW + (RESET_HIGH - RESET_LOW) * uniform(rng)
     state[1] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def observe(state, obs):
     """The observation Gymnasium returns: the float64 state rounded to float32."""
     obs[0] = np.float64(np.float32(state[0]))
     obs[1] = np.float64(np.float32(state[1]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step(params, state, action):
     """One step of the law of motion in place; return ``(reward, terminated)``."""
     position = state[0]
@@ -222,13 +222,13 @@ def step(params, state, action):
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def stats_reset(state, stats):
     stats[0] = 0.0
     stats[1] = state[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def stats_update(params, state, terminated, stats):
     """``success``: the goal was reached (at any step, also when reaching it does not end the episode)."""
     if state[0] >= params[P_GOAL_POSITION] and state[1] >= params[P_GOAL_VELOCITY]:
@@ -245,25 +245,25 @@ def stats_update(params, state, terminated, stats):
 # named in ``STATS``.  The engine's kernel for a study calls these directly.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_reset(params, state, obs, rng):
     reset(params, state, rng)
     observe(state, obs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_step(params, state, action, obs):
     reward, terminated = step(params, state, action)
     observe(state, obs)
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_reset(params, state, stats):
     stats_reset(state, stats)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_update(params, state, terminated, stats):
     stats_update(params, state, terminated, stats)
 

@@ -240,7 +240,7 @@ def observe(params, state, obs):
         obs[j] = np.float64(np.float32(obs[j]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _overlaps(ax, ay, aw, ah, bx, by, bw, bh):
     return ax < bx + bw and bx < ax + aw and ay < by + bh and by < ay + ah
 
@@ -282,7 +282,7 @@ def contact(params, x, y):
     return FREE
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def arrived(params, state):
     """Whether the car's rectangle overlaps the target zone."""
     w, h = params[P_CAR_W], params[P_CAR_H]
@@ -290,7 +290,7 @@ def arrived(params, state):
                      params[P_TARGET_W], params[P_TARGET_H])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def stats_update(params, state, terminated, stats):
     if terminated and arrived(params, state):
         stats[0] = 1.0
@@ -304,25 +304,25 @@ def stats_update(params, state, terminated, stats):
 # named in ``STATS``.  The engine's kernel for a study calls these directly.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_reset(params, state, obs, rng):
     reset(params, state, rng)
     observe(params, state, obs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_step(params, state, action, obs):
     reward, terminated = step(params, state, action)
     observe(params, state, obs)
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_reset(params, state, stats):
     stats[0] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_stats_update(params, state, terminated, stats):
     stats_update(params, state, terminated, stats)
 

@@ -99,7 +99,7 @@ def terrain_params(kind: str, hills: list[tuple[float, float, float]]) -> np.nda
     return block
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def height(block, x):
     """Terrain height h(x)."""
     if block[0] == MOUNTAINCAR:
@@ -112,7 +112,7 @@ def height(block, x):
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def slope_factor(block, x):
     """s(x) = h'(x) / 1.35: what gravity multiplies (``cos(3x)`` exactly for the standard terrain)."""
     if block[0] == MOUNTAINCAR:

@@ -34,7 +34,7 @@ def thesis_grid(n_rays: int, ray_range: float = 300.0) -> dict:
     }
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bin_index(obs, low, high, count):
     """Row-major table index of ``obs`` on the grid ``(low, high, count)``."""
     index = 0
@@ -54,7 +54,7 @@ def bin_index(obs, low, high, count):
 # learner's input: the table index of s; ``F`` is the agent's tuple ``(low, high, count)``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, learning):
     low, high, count = F
     return bin_index(s, low, high, count)
@@ -64,6 +64,6 @@ def encode(s, F, x, learning):
 WRITES_X = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     return np.zeros(1)

@@ -60,7 +60,7 @@ def discrete_index(space: gym.Space) -> DiscreteIndex | None:
 # learner's input: the observation, which is the table index; ``F`` is the agent's tuple ``()``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, learning):
     return int(s[0])
 
@@ -69,6 +69,6 @@ def encode(s, F, x, learning):
 WRITES_X = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     return np.zeros(1)

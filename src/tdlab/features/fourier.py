@@ -50,7 +50,7 @@ def step_size_scales(C: np.ndarray) -> np.ndarray:
     return np.where(norms > 0.0, 1.0 / np.where(norms > 0.0, norms, 1.0), 1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def compute(s, CT, x):
     """Write ``x_i = cos(π c_iᵀ u)``, ``u_j = (s_j + 1) / 2``; ``CT`` is ``C`` transposed (k × features)."""
     obs_dim, n = CT.shape
@@ -68,7 +68,7 @@ def compute(s, CT, x):
 # learner's input: ``x`` = the Fourier features of s; ``F`` is the agent's tuple ``(Cᵀ,)``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, learning):
     compute(s, F[0], x)
     return x
@@ -78,7 +78,7 @@ def encode(s, F, x, learning):
 WRITES_X = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     """x(s): one entry per weight of an action."""
     return np.zeros(w.shape[1])

@@ -28,7 +28,7 @@ CLIPPED = 2  # (s − m) / h, clipped to [−1, 1]
 KIND_CODE = {"none": NONE, "standardize": AFFINE, "bounds": CLIPPED}
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def apply(kind, obs, shift, scale, out):
     """Write ``out_j = (obs_j − shift_j) / scale_j`` (clipped to [−1, 1] for ``CLIPPED``)."""
     if kind == CLIPPED:
@@ -41,13 +41,13 @@ def apply(kind, obs, shift, scale, out):
 # observation s, written into the scratch array ``S``; ``N`` is the agent's ``(m, h)``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def raw(obs, N, S):
     """No scaling: the features read the observation itself."""
     return obs
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def affine(obs, N, S):
     """``s_j = (obs_j − m_j) / h_j`` (``standardize``: m = μ, h = σ)."""
     shift, scale = N
@@ -56,7 +56,7 @@ def affine(obs, N, S):
     return S
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def clipped(obs, N, S):
     """``s_j = clip((obs_j − m_j) / h_j, −1, 1)`` (``bounds``: m the centre, h the half-width)."""
     shift, scale = N

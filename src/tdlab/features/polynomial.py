@@ -24,7 +24,7 @@ def exponents(order: int, obs_dim: int) -> np.ndarray:
     return np.array(list(itertools.product(range(order + 1), repeat=obs_dim)), dtype=np.float64).reshape(-1, obs_dim)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def compute(s, CT, x):
     """Write ``x_i = Π_j s_j^{c_ij}``; ``CT`` is the exponent matrix transposed (k × features)."""
     obs_dim, n = CT.shape
@@ -41,7 +41,7 @@ def compute(s, CT, x):
 # learner's input: ``x`` = the polynomial features of s; ``F`` is the agent's tuple ``(Cᵀ,)``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, learning):
     compute(s, F[0], x)
     return x
@@ -51,7 +51,7 @@ def encode(s, F, x, learning):
 WRITES_X = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     """x(s): one entry per weight of an action."""
     return np.zeros(w.shape[1])

@@ -35,14 +35,14 @@ def rbf_sampler_factor(units_per_scale: int) -> float:
     return float(np.sqrt(2.0) / np.sqrt(units_per_scale))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def scale_in_place(x, factor):
     """``x ← factor · x`` (the ``rbf_sampler_scale`` option)."""
     for i in range(x.shape[0]):
         x[i] *= factor
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def compute(obs, WT, b, activation, x):
     """Write ``x = f(W obs + b)`` in place; ``WT`` is ``W`` transposed (D × units), C-contiguous.
 
@@ -74,7 +74,7 @@ def compute(obs, WT, b, activation, x):
 # learner's input: ``x`` = the random units of s; ``F`` is the agent's tuple ``(Wᵀ, b, activation code, output factor)``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, learning):
     WT, b, activation, factor = F
     compute(s, WT, b, activation, x)
@@ -87,7 +87,7 @@ def encode(s, F, x, learning):
 WRITES_X = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     """x(s): one entry per weight of an action."""
     return np.zeros(w.shape[1])

@@ -35,7 +35,7 @@ def default_widths(counts) -> np.ndarray:
     return np.array([2.0 / (int(n) - 1) if int(n) > 1 else 1.0 for n in counts], dtype=np.float64)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def compute(s, CT, widths, x):
     """Write ``x_i = exp(−Σ_j ((s_j − c_ij) / σ_j)² / 2)``; ``CT`` is the centres transposed (k × features)."""
     obs_dim, n = CT.shape
@@ -55,7 +55,7 @@ def compute(s, CT, widths, x):
 # learner's input: ``x`` = the radial basis features of s; ``F`` is the agent's tuple ``(Cᵀ, σ)``.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, learning):
     CT, widths = F
     compute(s, CT, widths, x)
@@ -66,7 +66,7 @@ def encode(s, F, x, learning):
 WRITES_X = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     """x(s): one entry per weight of an action."""
     return np.zeros(w.shape[1])

@@ -117,7 +117,7 @@ def new_table(size: int, n_dims: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return keys, slots, counts
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def int_hash(x):
     """CPython's ``hash(x)`` of an int64 ``x`` on a 64-bit build: ``±(|x| mod (2**61 − 1))``, −1 → −2."""
     if x >= 0:
@@ -129,7 +129,7 @@ def int_hash(x):
     return h
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tuple_hash(coords):
     """CPython ≥ 3.8's ``hash(tuple(coords))`` (64-bit ``tuplehash``) of an int64 array, as an int64."""
     acc = _P5
@@ -144,7 +144,7 @@ def tuple_hash(coords):
     return np.int64(acc)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def python_mod(h, size):
     """``h % size`` with Python's sign rule (the result has the sign of ``size`` ≥ 1)."""
     r = h % size
@@ -153,7 +153,7 @@ def python_mod(h, size):
     return r
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _same(keys, row, coords):
     for j in range(coords.shape[0]):
         if keys[row, j] != coords[j]:
@@ -161,7 +161,7 @@ def _same(keys, row, coords):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tile_index(keys, slots, counts, coords, insert):
     """The IHT's index of ``coords``: tiles3's ``IHT.getindex`` (``insert``), or the same without changing the table.
 
@@ -211,7 +211,7 @@ def rebuild_slots(keys, count, slots):
         slots[p] = row
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def quantise(obs, tiles, widths, tilings, qfloats):
     """``qfloats[j] = floor(f_j · tilings)`` with ``f_j = tiles_j · obs_j / widths_j`` (clipped to int64 range)."""
     for j in range(obs.shape[0]):
@@ -223,7 +223,7 @@ def quantise(obs, tiles, widths, tilings, qfloats):
         qfloats[j] = np.int64(v)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tiling_coords(qfloats, tilings, tiling, coords):
     """``coords = [t] + [(q_j + (2j+1)·t) // tilings]``: tiles3's tuple of tiling ``t`` (Python floor division)."""
     coords[0] = tiling
@@ -233,7 +233,7 @@ def tiling_coords(qfloats, tilings, tiling, coords):
         b += 2 * tiling
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def active_tiles(obs, tiles, widths, keys, slots, counts, insert, qfloats, coords, out):
     """Write the ``tilings = out.shape[0]`` active tile indices of ``obs`` into ``out`` (int64), tiling by tiling.
 
@@ -249,7 +249,7 @@ def active_tiles(obs, tiles, widths, keys, slots, counts, insert, qfloats, coord
         out[t] = tile_index(keys, slots, counts, coords, insert)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def encode(s, F, x, insert):
     """The engine-part form of :func:`active_tiles`: ``F = (tiles, widths, keys, slots, counts, qfloats, coords)``.
 
@@ -323,13 +323,13 @@ def tile_coding(features, obs_dim: int, bounds_of) -> TileCoding:
 WRITES_X = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def make_input(w, F, obs_dim):
     """``tilings`` active indices, then ``obs_dim`` + ``obs_dim + 1`` int64 of scratch."""
     return np.full(F[5] + 2 * obs_dim + 1, -1, dtype=np.int64)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def kernel_encode(s, F, x, learning):
     """The active tiles of ``s`` (new tiles enter the table only while ``learning``), a view of ``x``."""
     tiles, widths, keys, slots, counts, tilings = F

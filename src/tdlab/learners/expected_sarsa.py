@@ -19,7 +19,7 @@ from tdlab.learners.td import td_error
 CHOOSES_NEXT_FIRST = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bootstrap(q_next, a_next, epsilon):
     """``Σ_a π(a | S′) q(S′, a)`` under ε-greedy; a NaN propagates, so divergence shows."""
     n_actions = q_next.shape[0]

@@ -18,51 +18,51 @@ from tdlab.learners import traces
 from tdlab.learners.td import linear_q, linear_update, linear_value, scaled_linear_update
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def values(w, phi, L, q):
     linear_q(w, phi, q)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def value(w, a, phi, L):
     return linear_value(w, a, phi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def update(w, a, phi, alpha, delta, L):
     linear_update(w, a, phi, alpha, delta)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def update_scaled(w, a, phi, alpha, delta, L):
     scaled_linear_update(w, a, phi, alpha, delta, L[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_new(w, used):
     return traces.new_dense(w, used)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_clear(Z):
     traces.clear_dense(Z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_visit(Z, w, a, phi, replacing):
     traces.visit_dense(Z, w, a, phi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_update(w, Z, alpha, delta, decay, L):
     traces.step_dense(w, Z, alpha, delta, decay)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_update_scaled(w, Z, alpha, delta, decay, L):
     traces.step_dense_scaled(w, Z, alpha, delta, decay, L[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_dutch(Z, w, a, phi, alpha, decay):
     traces.dutch_dense(Z, w, a, phi, alpha, decay)

@@ -15,7 +15,7 @@ from tdlab.learners.td import td_error
 CHOOSES_NEXT_FIRST = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bootstrap(q_next, a_next, epsilon):
     """``max_a q(S′, a)``: a plain max with selects; a NaN propagates, so divergence shows."""
     best = q_next[0]

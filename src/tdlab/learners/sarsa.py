@@ -15,7 +15,7 @@ from tdlab.learners.td import td_error
 CHOOSES_NEXT_FIRST = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bootstrap(q_next, a_next, epsilon):
     """``q(S′, A′)``."""
     return q_next[a_next]

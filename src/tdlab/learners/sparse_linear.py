@@ -38,7 +38,7 @@ from numba import njit
 from tdlab.learners import traces
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def value(w, a, idx):
     """``q(s, a) = Σ_k w[a, idx[k]]`` over the active indices (negative ones skipped), in order."""
     total = 0.0
@@ -49,14 +49,14 @@ def value(w, a, idx):
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def values(w, idx, q):
     """Write ``q[a] = value(w, a, idx)`` for every action ``a``."""
     for a in range(w.shape[0]):
         q[a] = value(w, a, idx)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def update(w, a, idx, alpha, delta):
     """Semi-gradient step ``w[a, idx[k]] += α δ`` for each active ``k`` (a repeated index adds each time)."""
     step = alpha * delta
@@ -70,32 +70,32 @@ def update(w, a, idx, alpha, delta):
 # learner has no arrays of its own (L = ()).
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def part_values(w, phi, L, q):
     values(w, phi, q)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def part_value(w, a, phi, L):
     return value(w, a, phi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def part_update(w, a, phi, alpha, delta, L):
     update(w, a, phi, alpha, delta)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_new(w, used):
     return traces.new_listed(w.shape[0] * w.shape[1], used)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_clear(Z):
     traces.clear_listed(Z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_visit(Z, w, a, phi, replacing):
     base = a * w.shape[1]
     for k in range(phi.shape[0]):
@@ -104,11 +104,11 @@ def trace_visit(Z, w, a, phi, replacing):
             traces.visit_listed(Z, base + i, replacing)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_update(w, Z, alpha, delta, decay, L):
     traces.step_listed(w, Z, alpha, delta, decay)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_dutch(Z, w, a, phi, alpha, decay):
     traces.dutch_listed(Z, w.shape[1], a, phi, alpha, decay)

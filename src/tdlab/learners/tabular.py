@@ -20,48 +20,48 @@ from tdlab.learners import traces
 from tdlab.learners.td import tabular_update, visit_step_size
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def values(w, phi, L, q):
     for a in range(w.shape[0]):
         q[a] = w[a, phi]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def value(w, a, phi, L):
     return w[a, phi]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def update(w, a, phi, alpha, delta, L):
     tabular_update(w, a, phi, alpha, delta)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def update_by_visits(w, a, phi, alpha, delta, L):
     visits, power = L
     tabular_update(w, a, phi, visit_step_size(visits, a, phi, power), delta)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_new(w, used):
     return traces.new_listed(w.shape[0] * w.shape[1], used)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_clear(Z):
     traces.clear_listed(Z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_visit(Z, w, a, phi, replacing):
     traces.visit_listed(Z, a * w.shape[1] + phi, replacing)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_update(w, Z, alpha, delta, decay, L):
     traces.step_listed(w, Z, alpha, delta, decay)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trace_dutch(Z, w, a, phi, alpha, decay):
     traces.dutch_listed(Z, w.shape[1], a, np.full(1, phi), alpha, decay)

@@ -26,7 +26,7 @@ RULES = ("q_learning", "sarsa")  # the codes of the rules td.bootstrap_value kno
 RULE_CODE = {name: code for code, name in enumerate(RULES)}
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def td_error(reward, gamma, q_sa, v_next, terminated):
     """δ = R + γ v' − q(S, A), without the γ v' term on a terminal transition."""
     if terminated:
@@ -48,14 +48,14 @@ def linear_value(w, a, x):
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def linear_q(w, x, q):
     """Write ``q[a] = x ᵀ w[a]`` for every action ``a``."""
     for a in range(w.shape[0]):
         q[a] = linear_value(w, a, x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def linear_update(w, action, x, alpha, delta):
     """Semi-gradient step ``w[action] += α δ x``."""
     step = alpha * delta
@@ -63,7 +63,7 @@ def linear_update(w, action, x, alpha, delta):
         w[action, i] += step * x[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def scaled_linear_update(w, action, x, alpha, delta, alpha_scale):
     """Semi-gradient step with a step size per feature: ``w[action, i] += α_i δ x_i``, ``α_i = α · alpha_scale[i]``.
 
@@ -74,20 +74,20 @@ def scaled_linear_update(w, action, x, alpha, delta, alpha_scale):
         w[action, i] += step * alpha_scale[i] * x[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tabular_q(w, state_index, q):
     """Write ``q[a] = Q(s, a)``; the table is stored action-major as ``w[a, s]``."""
     for a in range(w.shape[0]):
         q[a] = w[a, state_index]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tabular_update(w, action, state_index, alpha, delta):
     """``Q(s, a) += α δ``."""
     w[action, state_index] += alpha * delta
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def visit_step_size(visits, action, state_index, power):
     """Count the visit of (s, a) and return its step size ``α = 1 / N(s, a)^ω``.
 
@@ -100,7 +100,7 @@ def visit_step_size(visits, action, state_index, power):
     return n ** -power
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def greedy_first(q):
     """The greedy action of a trained agent: ``argmax_a q(a)``, the lowest index among equal values.
 
@@ -121,7 +121,7 @@ def greedy_first(q):
     return best_a
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def greedy(q, rng):
     """An action of largest ``q``; ties are broken uniformly at random (the behaviour policy's greedy step).
 
@@ -152,7 +152,7 @@ def greedy(q, rng):
     return best_a
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def epsilon_greedy(q, epsilon, rng):
     """With probability ε a uniformly random action, otherwise :func:`greedy`."""
     if epsilon > 0.0 and uniform(rng) < epsilon:
@@ -160,7 +160,7 @@ def epsilon_greedy(q, epsilon, rng):
     return greedy(q, rng)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def choose(q, epsilon, training, rng):
     """The action an agent takes: ε-greedy while training, :func:`greedy_first` when evaluated."""
     if training:
@@ -168,7 +168,7 @@ def choose(q, epsilon, training, rng):
     return greedy_first(q)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bootstrap_value(rule, q_next, next_action):
     """v' of the rule: ``max q(S', ·)`` (Q-learning) or ``q(S', A')`` (SARSA); the rules' own parts compute it."""
     if rule == SARSA:

@@ -51,7 +51,7 @@ def new_listed(n_weights, used):
     return (np.zeros(n), np.zeros(n, dtype=np.uint8), np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def clear_listed(Z):
     """z ← 0 (the start of an episode, or Watkins's cut): only the listed entries are non-zero."""
     z, listed, order, count = Z
@@ -62,7 +62,7 @@ def clear_listed(Z):
     count[0] = 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def visit_listed(Z, i, replacing):
     """z_i ← 1 (replacing) or z_i ← z_i + 1 (accumulating) for the flat weight index ``i``."""
     z, listed, order, count = Z
@@ -73,7 +73,7 @@ def visit_listed(Z, i, replacing):
     z[i] = 1.0 if replacing else z[i] + 1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_listed(w, Z, alpha, delta, decay):
     """``w ← w + α δ z`` then ``z ← decay · z`` over the listed entries (w flat as ``a · width + i``)."""
     z, listed, order, count = Z
@@ -89,7 +89,7 @@ def step_listed(w, Z, alpha, delta, decay):
         clear_listed(Z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_listed_scaled(w, Z, alpha, delta, decay, scale):
     """:func:`step_listed` with a step size per feature ``α_j = α · scale[j]``."""
     z, listed, order, count = Z
@@ -105,7 +105,7 @@ def step_listed_scaled(w, Z, alpha, delta, decay, scale):
         clear_listed(Z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def dutch_listed(Z, width, a, idx, alpha, decay):
     """``z ← decay z + (1 − α decay zᵀx) x`` for the binary x with the active indices ``idx`` of action ``a``.
 
@@ -137,14 +137,14 @@ def new_dense(w, used):
     return (np.zeros(n), np.zeros(0, dtype=np.uint8), np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def clear_dense(Z):
     z = Z[0]
     for i in range(z.shape[0]):
         z[i] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def visit_dense(Z, w, a, x):
     """Accumulating: ``z_a ← z_a + x(S)`` (∇q(S, A) of the linear learner)."""
     z = Z[0]
@@ -153,7 +153,7 @@ def visit_dense(Z, w, a, x):
         z[a * width + j] += x[j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_dense(w, Z, alpha, delta, decay):
     """``w ← w + α δ z`` then ``z ← decay · z`` over every weight."""
     z = Z[0]
@@ -166,7 +166,7 @@ def step_dense(w, Z, alpha, delta, decay):
             z[i] *= decay
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_dense_scaled(w, Z, alpha, delta, decay, scale):
     """:func:`step_dense` with ``α_j = α · scale[j]``."""
     z = Z[0]
@@ -179,7 +179,7 @@ def step_dense_scaled(w, Z, alpha, delta, decay, scale):
             z[i] *= decay
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def dutch_dense(Z, w, a, x, alpha, decay):
     """``z ← decay z + (1 − α decay zᵀx) x`` with x = x(S) in action ``a``'s block."""
     z = Z[0]
