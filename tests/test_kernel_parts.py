@@ -20,7 +20,7 @@ def agents_of(raw_or_preset, **overrides):
 
 @pytest.mark.parametrize("preset,key", [
     ("cartpole-exploration", "cartpole-raw-bins-tabular-q_learning"),
-    ("lab7-linear-cartpole", "cartpole-raw-random_units-linear-q_learning"),
+    ("lab7-linear-cartpole", "cartpole-affine-random_units-linear-q_learning"),  # raw: m = 0, h = 1
     ("mountaincar", "mountain_car-raw-bins-tabular-q_learning"),
     ("robot-collision-avoidance", "robot-raw-bins-tabular-q_learning"),
 ])
@@ -32,8 +32,8 @@ def test_each_preset_is_made_of_the_parts_it_names(preset, key):
 def test_a_study_chooses_scaling_learner_and_rule_parts_by_its_keys():
     agents, _ = agents_of("mountaincar-linear", seeds=1, episodes=2)
     keys = {parts_of(a, a.study.env.id).key for a in agents}
+    # The notebook's standardized random units and Study 1's raw ones share the affine kernel (raw: m = 0, h = 1).
     assert keys == {"mountain_car-affine-random_units-linear-q_learning",
-                    "mountain_car-raw-random_units-linear-q_learning",
                     "mountain_car-clipped-fourier-linear_scaled-q_learning",
                     "mountain_car-clipped-rbf-linear-q_learning"}
     visits, _ = agents_of("cartpole-exploration", seeds=1, episodes=2,

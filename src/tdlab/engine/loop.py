@@ -5,8 +5,10 @@ binds the names the loop calls (below, between the two ``PARTS`` markers, the
 binding of one combination stands in as an example) followed by the source of
 this file from the ``LOOP`` marker on, and compiles that module with numba.
 Because each name is bound to one part's function, numba compiles a direct
-call (usually inlined): the per-step code holds no branch on the kind of
-environment, features, learner or rule.
+call, which LLVM inlines (numba links each part's compiled module into the
+kernel's; the parts are compiled once and cached, so kernels that share parts
+share them): the per-step code holds no branch on the kind of environment,
+features, learner or rule.
 
 The names the loop calls, by role (the contracts are in :mod:`tdlab.engine.parts`):
 
@@ -117,8 +119,8 @@ def run_agent(
     observation, the scaled observation ``S``, the learner's inputs ``x`` and
     ``x_next``, the action values ``q`` and ``q_next``, the statistics, the
     rule's scratch and the eligibility traces ``Z``), so the
-    loop allocates nothing, and passing an array to an inlined part costs no
-    atomic increment and decrement of its count (they were a third of a
+    loop allocates nothing, and passing an array to a part costs no atomic
+    increment and decrement of its count in the loop (they were a third of a
     tabular step's time).
     """
     n_actions = w.shape[0]

@@ -277,7 +277,11 @@ def parts_of(agent, env_id: str | None = None) -> PartSet:
         return PartSet(env, SCALES[normalize.NONE], ENCODERS["tiles"], LEARNERS["sparse_linear"],
                        rule_part(study.learner))
     if dense:
-        scale = SCALES[agent.dense.norm_kind]
+        # A dense map's raw observation is the affine map with m = 0, h = 1 ((s − 0) / 1 is s to the bit), so
+        # scaled and unscaled dense studies share one kernel: one compile fewer, and the cost of the map (a
+        # subtraction and a division per observation dimension) is not measurable beside the features.
+        kind = agent.dense.norm_kind
+        scale = SCALES[normalize.AFFINE if kind == normalize.NONE else kind]
         learner = LEARNERS["linear_scaled" if agent.dense.alpha_scale is not None else "linear"]
     else:
         scale = SCALES[normalize.NONE]
