@@ -71,18 +71,24 @@ def test_run_writes_a_complete_run_folder_and_plot_redraws_it(tmp_path):
     pd.testing.assert_frame_equal(episodes, pd.read_parquet(again / "episodes.parquet"))
 
 
-def test_a_non_empty_folder_is_refused_unless_forced(tmp_path):
+def test_a_non_empty_folder_is_refused_and_force_replaces_only_a_tdlab_run_folder(tmp_path):
     study = write_study(tmp_path / "study.yaml", tiny_linear_study(episodes=5, seeds=1))
     out = tmp_path / "run"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    refused = runner.invoke(app, ["run", str(study), "--out", str(out)])
-    assert refused.exit_code == 2
-    assert "not empty" in refused.output and "--force" in refused.output
-    assert (out / "notes.txt").read_text() == "mine"
+    for extra in ([], ["--force"]):  # a folder with the user's files in it: refused, with --force too
+        refused = runner.invoke(app, ["run", str(study), "--out", str(out), "--no-plots", *extra])
+        assert refused.exit_code == 2
+        assert "not empty" in refused.output and "notes.txt" in refused.output
+        assert (out / "notes.txt").read_text() == "mine"
+    (out / "notes.txt").unlink()
+    first = runner.invoke(app, ["run", str(study), "--out", str(out), "--no-plots"])
+    assert first.exit_code == 0, first.output
+    refused = runner.invoke(app, ["run", str(study), "--out", str(out), "--no-plots"])
+    assert refused.exit_code == 2 and "a tdlab run folder" in refused.output and "--force" in refused.output
     forced = runner.invoke(app, ["run", str(study), "--out", str(out), "--force", "--no-plots"])
     assert forced.exit_code == 0, forced.output
-    assert (out / "episodes.parquet").is_file() and not (out / "notes.txt").exists()
+    assert (out / "episodes.parquet").is_file()
 
 
 BAD_INPUTS = [

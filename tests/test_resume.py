@@ -64,7 +64,7 @@ def test_a_local_run_resumes_from_its_last_block_to_the_uninterrupted_folder(ref
     with pytest.raises(KeyboardInterrupt):
         tdlab.run(make(), out=out, checkpoint_every=0, progress=interrupt_after(25))
     assert not rundir.is_run_folder(out) and rundir.holds_kept_work(out)
-    assert kept_files(out) == [LOCAL_PIECE, MANIFEST_FILE, "study.yaml"]
+    assert kept_files(out) == [rundir.KEPT_MARKER, LOCAL_PIECE, MANIFEST_FILE, "study.yaml"]
     episodes = []
     results = tdlab.run(make(), out=out, resume=True, progress=lambda e, s: episodes.append(e))
     resumed = results.run["executor"]["resumed"]

@@ -144,22 +144,27 @@ def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[
     ``cpus_per_shard`` CPUs each, on the cluster at ``address`` (``"auto"``,
     ``"ray://host:10001"``) or on a Ray started on this machine; the results are
     the same as ``executor="local"``'s.  With ``out`` the run folder is written
-    there at the end (``force`` replaces a non-empty one) and finished work is
+    there at the end (``force`` replaces a folder that holds only tdlab's files; one
+    holding anything else is refused, as are the current and home folders) and
+    only one process may write it at a time; finished work is
     kept in it as the run goes (the local engine every ``checkpoint_every``
     seconds, Ray per finished shard); ``resume=True`` continues the run an
     interrupted call left in ``out``.
     """
     options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
-    if out is not None:
-        from tdlab.results import rundir
+    if out is None:
+        if resume:
+            from tdlab.errors import UserError
 
+            raise UserError("resume: needs out, the folder of the interrupted run")
+        return execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options)
+    from tdlab.results import rundir
+    from tdlab.results.lock import describe_command
+
+    # One writer per folder (refused at once if another run writes it), from the check to the written folder.
+    with rundir.sole_writer(out, command=f"tdlab.run(out={str(out)!r}) in {describe_command()}"):
         rundir.check_target(out, force=force, resume=resume)
-    elif resume:
-        from tdlab.errors import UserError
-
-        raise UserError("resume: needs out, the folder of the interrupted run")
-    results = execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options, out=out,
-                      resume=resume)
-    if out is not None:
-        results.save(out, force=True, plots=plots)
+        results = execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options, out=out,
+                          resume=resume)
+        results.save(out, force=True, plots=plots)  # force: the target was checked above (only tdlab's in it)
     return results

@@ -102,6 +102,7 @@ def print_summary(summary) -> None:
 
 @app.command()
 def run(
+    ctx: typer.Context,
     study: str = typer.Argument(..., help="A preset name (see `tdlab presets`) or a study YAML file."),
     out_dir: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder to write (default runs/NAME)."),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds (agents) per configuration."),
@@ -143,6 +144,7 @@ def run(
         prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
         target = out_dir if out_dir is not None else default_folder(prepared.study.name)
         check_writable(target)
+        _hold_until_the_end(ctx, target)  # one writer per folder: refused here if another run writes it
         rundir.check_target(target, force, resume)
         if prepared.budget is not None:
             prepared.budget.check_disk(target)
@@ -212,6 +214,17 @@ def run(
         _print_skipped(target / rundir.PLOTS_DIR)
 
 
+def _hold_until_the_end(ctx: typer.Context, target: Path) -> None:
+    """Take the output folder's lock (:func:`tdlab.results.rundir.sole_writer`) and hold it until the command ends.
+
+    The lock is released when the command's click context closes, however the
+    command ends (a result, a refusal, Ctrl-C); a killed process loses it with its life.
+    """
+    from tdlab.results import rundir
+
+    ctx.with_resource(rundir.sole_writer(target))
+
+
 def _print_skipped(folder: Path) -> None:
     """The figures a run folder lacks and why (``plots/skipped.txt``), one line each."""
     from tdlab.plots import SKIPPED_FILE
@@ -273,9 +286,10 @@ def render(
         if episodes < 1:
             raise UserError(f"--episodes: needs at least 1 (got {episodes})")
         if out_file is not None:
+            from tdlab.out_files import check_out_file
+
             video.video_format(out_file)
-            if out_file.exists() and not force:
-                raise UserError(f"--out {out_file}: the file exists; choose another name or pass --force to replace it")
+            check_out_file(out_file, tuple(video.FORMATS), "a video", force)
         if fps is not None:
             video.check_fps(fps, out_file)
         trained = load_agent(directory, agent)

@@ -13,7 +13,6 @@ finished work as they go when they know the output folder, and resume from it
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,6 +88,7 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
                    ) -> Outcome:
     """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it."""
     from tdlab.executors.resume import KeptWork, run_identity
+    from tdlab.results.rundir import remove_owned
 
     agents, compiled = prepared.agents, prepared.compiled
     next_episode = np.zeros(len(agents), dtype=np.int64)
@@ -101,7 +101,7 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
         if not resume:
             for folder in (kept.folder, kept.records_folder):
                 if folder.exists():
-                    shutil.rmtree(folder)  # kept work of another run, discarded with --force
+                    remove_owned(folder)  # kept work of another run (checked to be tdlab's), discarded with --force
         keep_folder = kept.records_folder
     # The records stream into part files of a temporary folder; a checkpoint moves them beside the kept work.
     log = EpisodeLog.for_agents(agents, compiled, keep_folder)

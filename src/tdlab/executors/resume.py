@@ -4,6 +4,8 @@ While a run writes into ``OUT``, its finished work is kept in the hidden
 folder ``OUT/.tdlab-resume/`` (never in files a run folder has, so ``OUT`` is
 not mistaken for a finished run: ``tdlab plot OUT`` refuses it and says so):
 
+- ``.tdlab-kept-work`` (``rundir.KEPT_MARKER``): the marker that says tdlab
+  made this folder, so ``--force`` may discard it;
 - ``manifest.json``: what the work belongs to: tdlab's version and a hash of
   its source files, the seeds, the root seed, the number of agents, how many
   run on the compiled engine and how many on the python path; ``study.yaml``: the resolved study (after ``--set`` and the other
@@ -44,7 +46,7 @@ from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.population import episodes_of
 from tdlab.engine.state import PopulationState
 from tdlab.errors import UserError
-from tdlab.results.rundir import KEPT_DIR, KEPT_RECORDS_DIR
+from tdlab.results.rundir import KEPT_DIR, KEPT_RECORDS_DIR, mark_kept_work
 
 MANIFEST_FILE = "manifest.json"
 STUDY_FILE = "study.yaml"
@@ -161,7 +163,7 @@ class KeptWork:
     def _write_manifest(self) -> None:
         if self._manifest_written:
             return
-        self.folder.mkdir(parents=True, exist_ok=True)
+        mark_kept_work(self.folder)  # the marker that lets --force discard it later
         (self.folder / STUDY_FILE).write_text(yaml.safe_dump(self.study, sort_keys=True, allow_unicode=True))
         manifest = self.folder / MANIFEST_FILE
         temporary = manifest.with_name(f".{manifest.name}.writing")

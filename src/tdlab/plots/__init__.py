@@ -122,9 +122,13 @@ def goal_position(study) -> float | None:
 
 
 def plot_run(directory: str | Path) -> Figures:
-    """Redraw the figures of a run folder from its files alone."""
+    """Redraw the figures of a run folder from its files alone (replacing only tdlab's figure files in ``plots/``)."""
     from tdlab.results import rundir
     from tdlab.results.results import Results
 
+    from tdlab.results.lock import folder_lock
+
     results = Results.load(directory, episodes="lazy")  # the figures read the columns and rows they need
-    return plot_results(results, Path(directory) / rundir.PLOTS_DIR)
+    folder = rundir.check_figures_folder(Path(directory) / rundir.PLOTS_DIR)
+    with folder_lock(directory):  # not while a run replaces the folder
+        return plot_results(results, folder)

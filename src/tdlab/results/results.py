@@ -126,7 +126,8 @@ class Results:
             np.savez_compressed(stage / rundir.LEARNED_FILE, **self.learned)
             if self.snapshots:
                 np.savez_compressed(stage / rundir.SNAPSHOTS_FILE, **self.snapshots)
-            (stage / rundir.RUN_FILE).write_text(json.dumps(self.run, indent=2))
+            signed = {rundir.SIGNATURE_KEY: rundir.SIGNATURE, **{k: v for k, v in self.run.items() if k != rundir.SIGNATURE_KEY}}
+            (stage / rundir.RUN_FILE).write_text(json.dumps(signed, indent=2))  # the signature: tdlab wrote it
             if plots:
                 from tdlab.plots import plot_results
 
