@@ -329,7 +329,9 @@ def make_input(w, F, obs_dim):
     return np.full(F[5] + 2 * obs_dim + 1, -1, dtype=np.int64)
 
 
-@njit(cache=True)
+# Inlined at numba IR level: the kernel runs without reference counting (``_nrt=False``), where a
+# compiled call may return only an array it was passed, and this returns a view of ``x``.
+@njit(cache=True, inline="always")
 def kernel_encode(s, F, x, learning):
     """The active tiles of ``s`` (new tiles enter the table only while ``learning``), a view of ``x``."""
     tiles, widths, keys, slots, counts, tilings = F
