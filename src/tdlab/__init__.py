@@ -4,17 +4,41 @@
 returns :class:`~tdlab.results.results.Results`; ``tdlab.presets()`` lists the
 bundled studies; ``tdlab.report(run_dirs, out="report.html")`` writes one
 self-contained HTML report of a run or a comparison of runs.
+
+Importing tdlab is cheap: the engine, numba, pandas and matplotlib load when
+first used (these names are looked up lazily, PEP 562), so ``tdlab --help``
+answers at once.  Before any of them loads, numba's cache folder is chosen and
+tdlab's environments are registered with Gymnasium on its first import.
 """
 
 __version__ = "0.1.0"
 
-from tdlab import _compile_cache  # noqa: E402,F401  (before any kernel is defined)
+from tdlab import _compile_cache  # noqa: E402,F401  (numba's cache folder, set when numba is imported)
 
-import tdlab.envs  # noqa: E402,F401  (registers tdlab's environments with Gymnasium)
-from tdlab.api import run  # noqa: E402
+import tdlab.envs  # noqa: E402,F401  (registers tdlab's environments with Gymnasium when it is imported)
 from tdlab.errors import UserError  # noqa: E402
-from tdlab.experiment.study import preset_descriptions as presets  # noqa: E402
-from tdlab.report import report  # noqa: E402
-from tdlab.results.results import Results  # noqa: E402
 
 __all__ = ["run", "presets", "report", "Results", "UserError", "__version__"]
+
+#: The public names that load heavy modules, and where each lives.
+_LAZY = {
+    "run": ("tdlab.api", "run"),
+    "presets": ("tdlab.experiment.study", "preset_descriptions"),
+    "report": ("tdlab.report", "report"),
+    "Results": ("tdlab.results.results", "Results"),
+}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'tdlab' has no attribute {name!r}")
+    import importlib
+
+    module, attribute = _LAZY[name]
+    value = getattr(importlib.import_module(module), attribute)
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

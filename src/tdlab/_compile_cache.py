@@ -5,7 +5,13 @@ a function it calls (in another module) changes; a stale kernel would then run
 old code.  tdlab therefore keys the cache folder by a fingerprint of all of its
 source files: any change to tdlab compiles afresh into a new folder, and an
 unchanged install starts in seconds.  A ``NUMBA_CACHE_DIR`` set by the user is
-respected.  This module must run before any tdlab module defines a kernel.
+respected.
+
+This module runs on ``import tdlab``, before any tdlab module defines a kernel,
+but it does not import numba (half a second that ``tdlab --help`` must not
+pay): the folder is set right after numba's first import, by whichever module
+imports it (:func:`tdlab._on_import.when_imported`), or at once if numba is
+loaded already.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ import hashlib
 import os
 from pathlib import Path
 
-import numba
+from tdlab._on_import import when_imported
 
 
 def source_fingerprint(package_dir: Path) -> str:
@@ -30,11 +36,12 @@ def source_fingerprint(package_dir: Path) -> str:
 SOURCE_FINGERPRINT = source_fingerprint(Path(__file__).resolve().parent)
 
 
-def configure() -> None:
+def configure(numba) -> None:
+    """Point ``numba``'s cache at tdlab's folder for this numba and this source, unless the user chose one."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     numba.config.CACHE_DIR = str(base / "tdlab" / f"numba-{numba.__version__}-{SOURCE_FINGERPRINT}")
 
 
-configure()
+when_imported("numba", configure)

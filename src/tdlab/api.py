@@ -22,10 +22,11 @@ import numpy as np
 
 from tdlab.engine import Engine, build_agents, configuration_spaces
 from tdlab.engine.agents import Agent
-from tdlab.executors import CHECKPOINT_EVERY, MAX_RETRIES, ExecutorOptions, Status, run_population
-from tdlab.experiment.budget import Budget, check_design, estimate
+from tdlab.executors.options import CHECKPOINT_EVERY, MAX_RETRIES, ExecutorOptions
+from tdlab.executors.running import Status, run_population
+from tdlab.experiment.budget import Budget, estimate
 from tdlab.experiment.config import Study
-from tdlab.experiment.study import Configuration, apply_overrides, expand, read_study
+from tdlab.experiment.study import Configuration, ResolvedStudy, resolve_study
 from tdlab.results.results import Results
 from tdlab.results.episodes_file import EpisodeRows
 from tdlab.results.tables import agents_table, summary_table
@@ -48,8 +49,8 @@ class Prepared:
         return sum(a.n_episodes for a in self.agents)
 
 
-def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[str, Any] | None = None,
-            **overrides: Any) -> Prepared:
+def prepare(study: str | Path | dict | Study | ResolvedStudy, *, engine: Engine = "auto",
+            set: dict[str, Any] | None = None, **overrides: Any) -> Prepared:
     """Read, override, validate and expand a study, and build its agents (nothing runs yet).
 
     Before any agent is built, the run's memory and agent-steps are estimated
@@ -58,17 +59,22 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
 
     ``overrides`` replace top-level keys (``seeds=3``, ``episodes=100``, ``grid={...}``);
     ``set`` takes dotted keys (``{"learner.alpha": 0.01}``) like the CLI's ``--set``.
+    A :class:`~tdlab.experiment.study.ResolvedStudy` (what the CLI resolves first,
+    cheaply) is taken as it is.
     """
-    notices: list[str] = []
-    raw = apply_overrides(read_study(study), {**overrides, **(set or {})}, notices)
-    check_design(raw)
-    validated, configurations = expand(raw, notices)
+    if isinstance(study, ResolvedStudy):
+        if set or overrides:
+            raise TypeError("prepare: a ResolvedStudy has its overrides applied already")
+        resolved = study
+    else:
+        resolved = resolve_study(study, {**overrides, **(set or {})})
+    configurations = resolved.configurations
     spaces = [configuration_spaces(c.study, engine) for c in configurations]
     budget = estimate(configurations, spaces)
     budget.check_memory()
     budget.check_steps()
     agents, compiled = build_agents(configurations, engine, spaces)
-    return Prepared(raw, validated, configurations, agents, compiled, notices, budget)
+    return Prepared(resolved.raw, resolved.study, configurations, agents, compiled, resolved.notices, budget)
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,

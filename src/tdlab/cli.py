@@ -40,6 +40,22 @@ EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 1
 
 
+def _available_threads() -> int:
+    """The most threads ``--threads`` may ask for: numba's ``NUMBA_NUM_THREADS`` (default: the usable cores).
+
+    Read as numba reads it, without importing numba.
+    """
+    import os
+
+    given = os.environ.get("NUMBA_NUM_THREADS", "").strip()
+    if given.isdigit() and int(given) > 0:
+        return int(given)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _fail(message: str) -> None:
     from tdlab.excerpt import shorten_message
 
@@ -49,15 +65,17 @@ def _fail(message: str) -> None:
 
 @app.command()
 def presets() -> None:
-    """List every preset with its one-line description."""
+    """List every preset with its one-line description (cut to the terminal's width; whole when piped)."""
     from tdlab.experiment.study import preset_descriptions
 
-    table = Table(show_header=True, header_style="bold")
-    table.add_column("preset")
-    table.add_column("description")
-    for name, description in preset_descriptions().items():
-        table.add_row(name, description)
-    out.print(table)
+    descriptions = {name: " ".join(text.split()) for name, text in preset_descriptions().items()}
+    column = max(map(len, descriptions), default=0) + 2
+    room = out.width - column if out.is_terminal else None  # piped: every description whole
+    out.print(f"[bold]{'preset'.ljust(column)}description[/]", highlight=False)
+    for name, text in descriptions.items():
+        if room is not None and len(text) > room:
+            text = text[:max(room - 1, 0)] + "…"
+        out.print(f"{name.ljust(column)}{text}", markup=False, highlight=False, soft_wrap=True)
 
 
 def _format(mean: float, low: float | None = None, high: float | None = None) -> str:
@@ -124,30 +142,38 @@ def run(
     checkpoint_every: float = typer.Option(60.0, "--checkpoint-every", help="Local engine: seconds between checkpoints."),
 ) -> None:
     """Run a study: every configuration × seed, then write the run folder and print the summary."""
-    from tdlab.api import execute, prepare
-    from tdlab.executors import ExecutorOptions
-    from tdlab.experiment.study import parse_assignment
+    from tdlab.executors.options import ExecutorOptions
+    from tdlab.experiment.study import parse_assignment, resolve_study
     from tdlab.results import rundir
     from tdlab.results.target import check_writable, default_folder
 
     try:
+        # Everything the user gave is checked first, without the engine (numba, pandas): a refusal is instant.
         options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
+        from tdlab.engine import ENGINES  # the package alone is light
+
+        if engine not in ENGINES:
+            raise UserError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
+        if threads is not None and not 1 <= threads <= _available_threads():
+            raise UserError(f"--threads: must be between 1 and {_available_threads()} (got {threads})")
         overrides = dict(parse_assignment(a) for a in assignments)
         if seeds is not None:
             overrides["seeds"] = seeds
         if episodes is not None:
             overrides["episodes"] = episodes
-        if threads is not None:
-            import numba
-
-            if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
-                raise UserError(f"--threads: must be between 1 and {numba.config.NUMBA_NUM_THREADS} (got {threads})")
-            numba.set_num_threads(threads)
-        prepared = prepare(study, engine=engine, set=overrides)  # type: ignore[arg-type]
-        target = out_dir if out_dir is not None else default_folder(prepared.study.name)
+        resolved = resolve_study(study, overrides)
+        target = out_dir if out_dir is not None else default_folder(resolved.study.name)
         check_writable(target)
         _hold_until_the_end(ctx, target)  # one writer per folder: refused here if another run writes it
         rundir.check_target(target, force, resume)
+        # The work starts: the environments, the estimate and the agents need the engine.
+        from tdlab.api import execute, prepare
+
+        if threads is not None:
+            import numba
+
+            numba.set_num_threads(threads)
+        prepared = prepare(resolved, engine=engine)  # type: ignore[arg-type]
         if prepared.budget is not None:
             prepared.budget.check_disk(target)
     except UserError as exc:
@@ -292,9 +318,12 @@ def _mention_kept_work(target: Path) -> None:
 @app.command()
 def plot(directory: Path = typer.Argument(..., help="A run folder written by `tdlab run`.")) -> None:
     """Redraw every figure of a run folder from its files alone."""
-    from tdlab.plots import plot_run
+    from tdlab.results import rundir
 
     try:
+        rundir.require_run_folder(directory)  # before matplotlib and pandas load: a refusal is instant
+        from tdlab.plots import plot_run
+
         files = plot_run(directory)
     except UserError as exc:
         _fail(str(exc))

@@ -1,4 +1,5 @@
-"""tdlab's environments, registered with Gymnasium when tdlab is imported.
+"""tdlab's environments, registered with Gymnasium when tdlab is imported (or, if Gymnasium is not
+loaded yet, right after its first import: ``import tdlab`` stays cheap).
 
 Each module holds one environment: its parameters, the numba kernels the
 engine compiles (``reset``, ``step``, ``observe``) and the ``gymnasium.Env``
@@ -7,7 +8,7 @@ class that wraps the same kernels.
 
 from __future__ import annotations
 
-import gymnasium as gym
+from tdlab._on_import import when_imported
 
 #: Gymnasium id → (entry point, default step cap).
 TDLAB_ENVS = {
@@ -18,11 +19,13 @@ TDLAB_ENVS = {
 }
 
 
-def register_envs() -> None:
-    """Register tdlab's environments with Gymnasium (idempotent)."""
+def register_envs(gym=None) -> None:
+    """Register tdlab's environments with Gymnasium (idempotent); ``gym`` is the gymnasium module."""
+    if gym is None:
+        import gymnasium as gym
     for env_id, (entry_point, cap) in TDLAB_ENVS.items():
         if env_id not in gym.envs.registry:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=cap)
 
 
-register_envs()
+when_imported("gymnasium", register_envs)

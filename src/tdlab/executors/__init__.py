@@ -13,132 +13,16 @@ finished work as they go when they know the output folder, and resume from it
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable
+# How to run: light (standard library), so the CLI checks these options before the engine is imported.
+from tdlab.executors.options import CHECKPOINT_EVERY, EXECUTORS, MAX_RETRIES, ExecutorOptions, require_ray  # noqa: F401
 
-import numpy as np
-
-from tdlab.engine.agents import EpisodeLog
-from tdlab.engine.compiled_runner import Progress
-from tdlab.errors import UserError
-
-EXECUTORS = ("local", "ray")
-#: Default seconds between two checkpoints of the local engine.
-CHECKPOINT_EVERY = 60.0
-#: Default retries of a shard whose worker or node died.
-MAX_RETRIES = 3
-
-#: Status line callback (``"3/8 shards done"``).
-Status = Callable[[str], None]
+#: What needs the engine, loaded from :mod:`tdlab.executors.running` when first used (PEP 562).
+_RUNNING = ("Outcome", "Status", "run_population")
 
 
-@dataclass(frozen=True)
-class ExecutorOptions:
-    """How to run a population; validated on construction (a UserError names the bad option)."""
+def __getattr__(name: str):
+    if name in _RUNNING:
+        from tdlab.executors import running
 
-    kind: str = "local"
-    address: str | None = None
-    shards: int | None = None
-    cpus_per_shard: int | None = None
-    max_retries: int = MAX_RETRIES
-    checkpoint_every: float = CHECKPOINT_EVERY
-
-    def __post_init__(self) -> None:
-        if self.kind not in EXECUTORS:
-            raise UserError(f"--executor: must be one of {', '.join(EXECUTORS)} (got {self.kind!r})")
-        if self.kind == "local":
-            for name, value in (("--address", self.address), ("--shards", self.shards),
-                                ("--cpus-per-shard", self.cpus_per_shard)):
-                if value is not None:
-                    raise UserError(f"{name}: only with --executor ray (got {value!r} with --executor local)")
-        if self.shards is not None and self.shards < 1:
-            raise UserError(f"--shards: needs at least 1 (got {self.shards})")
-        if self.cpus_per_shard is not None and self.cpus_per_shard < 1:
-            raise UserError(f"--cpus-per-shard: needs at least 1 (got {self.cpus_per_shard})")
-        if self.max_retries < 0:
-            raise UserError(f"--max-retries: must be 0 or more (got {self.max_retries})")
-        if not self.checkpoint_every >= 0:
-            raise UserError(f"--checkpoint-every: must be 0 or more seconds (got {self.checkpoint_every})")
-        if self.kind == "ray":
-            ray = require_ray()
-            # Before any agent is built: Ray itself would retry for minutes.  A Ray already initialised
-            # in this process (a notebook) is used as it is, whatever the address says.
-            if self.address is not None and not ray.is_initialized():
-                from tdlab.executors.ray_address import check_reachable
-
-                check_reachable(self.address)
-
-
-def require_ray():
-    """The ``ray`` module, or a UserError saying how to install it."""
-    try:
-        import ray
-    except ImportError:
-        raise UserError("--executor ray: Ray is not installed; install it with pip install 'tdlab[ray]'") from None
-    return ray
-
-
-@dataclass
-class Outcome:
-    """A finished population: its log, and how it ran (for ``run.json``)."""
-
-    log: EpisodeLog
-    provenance: dict[str, Any]
-    steps_this_run: int
-
-
-def run_population(prepared, options: ExecutorOptions, progress: Progress | None = None,
-                   status: Status | None = None, out_dir: str | Path | None = None, resume: bool = False,
-                   ) -> Outcome:
-    """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it."""
-    from tdlab.executors.resume import KeptWork, run_identity
-    from tdlab.results.rundir import remove_owned
-
-    agents, compiled = prepared.agents, prepared.compiled
-    next_episode = np.zeros(len(agents), dtype=np.int64)
-    kept = None
-    resumed: dict[str, Any] | None = None
-    keep_folder = None
-    if out_dir is not None:
-        kept = KeptWork(out_dir, prepared.raw,
-                        run_identity(prepared.study.seeds, prepared.study.seed, compiled))
-        if not resume:
-            for folder in (kept.folder, kept.records_folder):
-                if folder.exists():
-                    remove_owned(folder)  # kept work of another run (checked to be tdlab's), discarded with --force
-        keep_folder = kept.records_folder
-    # The records stream into part files of a temporary folder; a checkpoint moves them beside the kept work.
-    log = EpisodeLog.for_agents(agents, compiled, keep_folder)
-    if out_dir is not None:
-        if resume and (kept.exists() or kept.pieces()):  # pieces without a manifest: damaged, refused by check
-            kept.check()
-            restored = kept.restore(agents, log, next_episode)
-            resumed = {"agents": restored.agents, "finished_agents": restored.finished,
-                       "episodes": restored.episodes, "agent_steps": restored.steps}
-            if progress is not None and restored.episodes:
-                progress(restored.episodes, 0)
-            if status is not None:
-                status(f"resumed {restored.agents} agents, {restored.finished} of them finished")
-    kept_steps = int(log.agent_steps.sum())
-    start = time.perf_counter()
-    left = any(next_episode[k] < agent.n_episodes for k, agent in enumerate(agents))
-    if not left and resumed is not None:
-        # The kept work holds the whole simulation (a run whose folder failed to be written):
-        # nothing to run, so no Ray to start either.
-        provenance = {"executor": options.kind, "nothing_left_to_run": True}
-    elif options.kind == "ray":
-        from tdlab.executors.ray_executor import run_ray
-
-        provenance = run_ray(agents, compiled, log, next_episode, options, progress, status, kept)
-    else:
-        from tdlab.executors.local import run_local
-
-        provenance = run_local(agents, compiled, log, next_episode, options, progress, kept)
-    provenance["seconds"] = round(time.perf_counter() - start, 3)
-    if resumed is not None:
-        provenance["resumed"] = resumed
-    # Every agent-step is one recorded step of one episode (a diverging episode is not recorded).
-    log.steps = int(log.agent_steps.sum())
-    return Outcome(log=log, provenance=provenance, steps_this_run=log.steps - kept_steps)
+        return getattr(running, name)
+    raise AttributeError(f"module 'tdlab.executors' has no attribute {name!r}")

@@ -28,7 +28,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from tdlab.features.random_units import ACTIVATIONS
+from tdlab.runtime import ACTIVATIONS  # the device runtime's list: one source, and no numba import here
 
 
 class Strict(BaseModel):

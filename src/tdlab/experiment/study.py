@@ -515,3 +515,31 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
                            "it runs once")
     assert isinstance(base, Study)
     return base, configurations
+
+
+@dataclass
+class ResolvedStudy:
+    """A study read, overridden, validated and expanded: what runs, before any agent or engine exists."""
+
+    raw: dict  # the study as given, with the overrides applied (what config.yaml records)
+    study: Study
+    configurations: list[Configuration]
+    notices: list[str]  # what the overrides changed that the study file does not show (relabelled, merged)
+    overrides: dict[str, Any]  # what the caller changed (--seeds, --episodes, --set), as given
+
+
+def resolve_study(source: str | Path | dict | Study, overrides: dict[str, Any] | None = None) -> ResolvedStudy:
+    """Read ``source``, apply ``overrides`` (top-level or dotted keys), check its design, validate and expand it.
+
+    Every refusal of the study's own content happens here, and this needs no
+    engine, numba or pandas: the CLI calls it first, so a bad study file or
+    ``--set`` value is answered at once.
+    """
+    from tdlab.experiment.budget import check_design
+
+    notices: list[str] = []
+    overrides = dict(overrides or {})
+    raw = apply_overrides(read_study(source), overrides, notices)
+    check_design(raw)
+    validated, configurations = expand(raw, notices)
+    return ResolvedStudy(raw, validated, configurations, notices, overrides)

@@ -16,8 +16,8 @@ import numpy as np
 from numba import njit
 
 from tdlab.features.vector_cos import vector_cos
+from tdlab.runtime import ACTIVATIONS  # the one list, shared with the study schema and the device runtime
 
-ACTIVATIONS = ("cos", "sigmoid", "tanh")
 ACTIVATION_CODE = {name: code for code, name in enumerate(ACTIVATIONS)}
 
 
