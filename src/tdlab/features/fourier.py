@@ -68,7 +68,10 @@ def compute(s, CT, x):
 # learner's input: ``x`` = the Fourier features of s; ``F`` is the agent's tuple ``(Cᵀ,)``.
 
 
-@njit(cache=True)
+# Inlined at numba IR level, as every part that returns an array: the kernel runs without reference
+# counting and numba compiles a callee with its caller's choice (and caches it by signature alone), so a
+# compiled call shared by the kernel and a counting caller would free or leak the array it returns.
+@njit(cache=True, inline="always")
 def encode(s, F, x, learning):
     compute(s, F[0], x)
     return x

@@ -39,15 +39,18 @@ def apply(kind, obs, shift, scale, out):
 
 # Engine parts (role "scale", see tdlab.engine.parts): ``scale_obs(obs, N, S)`` returns the scaled
 # observation s, written into the scratch array ``S``; ``N`` is the agent's ``(m, h)``.
+# Inlined at numba IR level, like every part that returns an array: the kernel runs without reference
+# counting and numba compiles a callee with its caller's choice (and caches it by signature alone), so a
+# compiled call shared by the kernel and a counting caller would free or leak the array it returns.
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def raw(obs, N, S):
     """No scaling: the features read the observation itself."""
     return obs
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def affine(obs, N, S):
     """``s_j = (obs_j − m_j) / h_j`` (``standardize``: m = μ, h = σ)."""
     shift, scale = N
@@ -56,7 +59,7 @@ def affine(obs, N, S):
     return S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clipped(obs, N, S):
     """``s_j = clip((obs_j − m_j) / h_j, −1, 1)`` (``bounds``: m the centre, h the half-width)."""
     shift, scale = N

@@ -74,7 +74,10 @@ def compute(obs, WT, b, activation, x):
 # learner's input: ``x`` = the random units of s; ``F`` is the agent's tuple ``(Wᵀ, b, activation code, output factor)``.
 
 
-@njit(cache=True)
+# Inlined at numba IR level, as every part that returns an array: the kernel runs without reference
+# counting and numba compiles a callee with its caller's choice (and caches it by signature alone), so a
+# compiled call shared by the kernel and a counting caller would free or leak the array it returns.
+@njit(cache=True, inline="always")
 def encode(s, F, x, learning):
     WT, b, activation, factor = F
     compute(s, WT, b, activation, x)

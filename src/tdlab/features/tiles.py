@@ -329,8 +329,10 @@ def make_input(w, F, obs_dim):
     return np.full(F[5] + 2 * obs_dim + 1, -1, dtype=np.int64)
 
 
-# Inlined at numba IR level: the kernel runs without reference counting (``_nrt=False``), where a
-# compiled call may return only an array it was passed, and this returns a view of ``x``.
+# Inlined at numba IR level, as every part that returns an array (here a view of ``x``): the kernel runs
+# without reference counting and numba compiles a callee with its caller's choice (and caches it by
+# signature alone), so a compiled call shared by the kernel and a counting caller would free or leak
+# the array it returns.
 @njit(cache=True, inline="always")
 def kernel_encode(s, F, x, learning):
     """The active tiles of ``s`` (new tiles enter the table only while ``learning``), a view of ``x``."""
