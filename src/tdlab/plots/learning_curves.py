@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from tdlab.plots.layout import panel_grid, share_limits
+from tdlab.plots.layout import title as panel_title
 from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, caption, drawable, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
 
@@ -83,13 +85,26 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     row_key, col_key, hue_keys = facet_keys(varying, hints)
     row_values = varying[row_key] if row_key else [None]
     col_values = varying[col_key] if col_key else [None]
-    fig, axes = plt.subplots(len(row_values), len(col_values), squeeze=False, sharex=True, sharey=True,
-                             figsize=(4.2 * len(col_values) + 1.5, 3.0 * len(row_values) + 0.6))
     evals = episodes[episodes["phase"] == "eval"]
     has_eval = len(evals) > 0 and "trained_episodes" in episodes.columns
     configs = agents.drop_duplicates("config")
     hue_values = list(dict.fromkeys(tuple(r) for r in configs[hue_keys].itertuples(index=False))) if hue_keys else [()]
     colours = plt.get_cmap("viridis" if len(hue_values) > 6 else "tab10")
+    y_range = hints.get("y_range")
+    n_seeds = agents.groupby("config").size().max()
+    window = smoothing_window(int(healthy_train["episode"].max()) + 1)
+    greedy_words = (" Dashed lines with dots: the greedy policy (ε = 0, no learning), mean of the evaluation "
+                    "episodes run after that many training episodes." if has_eval else "")
+    words = (f"Solid lines: the ε-greedy behaviour policy's return while it learns, smoothed by a rolling mean "
+             f"over {window} episodes per seed, then averaged over seeds; {BAND}.{greedy_words} "
+             "Diverged seeds are left out and counted in the legend."
+             + (f" The y axis is fixed to {y_range[0]:g} … {y_range[1]:g} (plots.learning_curves.y_range): "
+                "returns outside it are cut off." if y_range is not None else ""))
+    headings = [[", ".join(f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k) for cv in col_values]
+                for rv in row_values]
+    fig, axes = panel_grid(len(row_values), len(col_values), panel=(4.0, 2.5), caption=words,
+                           title=f"{title} — return per training episode, mean over {n_seeds} seeds",
+                           panel_titles=[h for row in headings for h in row])
     for r, rv in enumerate(row_values):
         for c, cv in enumerate(col_values):
             ax = axes[r][c]
@@ -130,29 +145,17 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                         ax.plot(g_x, per_seed.mean(axis=0).to_numpy(), color=colour, lw=1.2, ls="--", marker="o",
                                 ms=3, label=f"{name} (greedy)")
                         ax.fill_between(g_x, g_low, g_high, color=colour, alpha=0.12, lw=0)
-            heading = [f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k]
-            ax.set_title(", ".join(heading), fontsize=9)
+            panel_title(ax, headings[r][c])
             ax.grid(alpha=0.3)
             if r == len(row_values) - 1:
                 ax.set_xlabel("training episode")
             if c == 0:
                 ax.set_ylabel("return")
             ax.legend(fontsize=7, loc="best")
-    y_range = hints.get("y_range")
     if y_range is not None:
         for ax in axes.flat:
             ax.set_ylim(*y_range)
-    n_seeds = agents.groupby("config").size().max()
-    window = smoothing_window(int(healthy_train["episode"].max()) + 1)
-    fig.suptitle(f"{title} — return per training episode, mean over {n_seeds} seeds", fontsize=10)
-    fig.tight_layout()
-    greedy_words = (" Dashed lines with dots: the greedy policy (ε = 0, no learning), mean of the evaluation "
-                    "episodes run after that many training episodes." if has_eval else "")
-    caption(fig, f"Solid lines: the ε-greedy behaviour policy's return while it learns, smoothed by a rolling mean "
-                 f"over {window} episodes per seed, then averaged over seeds; {BAND}.{greedy_words} "
-                 "Diverged seeds are left out and counted in the legend."
-                 + (f" The y axis is fixed to {y_range[0]:g} … {y_range[1]:g} (plots.learning_curves.y_range): "
-                    "returns outside it are cut off." if y_range is not None else ""))
+    share_limits(axes)
     return save(fig, path)
 
 

@@ -23,27 +23,49 @@ BAND = "bands: 95% bootstrap CI of the mean over seeds (not the spread of the se
 def caption(fig, text: str) -> None:
     """A caption under the figure that says what it shows (seeds, band, smoothing, which policy).
 
-    It is placed by :func:`save`, below everything else drawn (rotated tick labels included).
+    It is placed by :func:`save`, below everything else drawn (rotated tick labels included); a
+    figure laid out by :func:`tdlab.plots.layout.panel_grid` takes its caption there instead.
     """
     fig._tdlab_caption = text
 
 
-def _place_caption(fig) -> None:
-    text = getattr(fig, "_tdlab_caption", None)
-    if not text:
-        return
-    box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches
-    width, height = fig.get_figwidth(), fig.get_figheight()
-    fig.text(max(box.x0, 0.0) / width, box.y0 / height - 0.08 / height, text, ha="left", va="top",
-             fontsize=7.5, wrap=True, color="0.25")
-
-
 def save(fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG at :data:`DPI` and close it.
+
+    A figure laid out by :func:`tdlab.plots.layout.panel_grid` is saved as it
+    stands: one drawing.  Any other figure is measured once (its tight bounding
+    box), its caption is wrapped and placed below that box, and it is saved
+    cropped to the box and the caption, which are known by then: one
+    measurement and one drawing, where ``bbox_inches="tight"`` would measure
+    again.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
-    _place_caption(fig)
-    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    if getattr(fig, "_tdlab_laid_out", False):
+        fig.savefig(path, dpi=DPI)
+    else:
+        fig.savefig(path, dpi=DPI, bbox_inches=_place_caption(fig))
     plt.close(fig)
     return path
+
+
+def _place_caption(fig):
+    """Put the caption under everything drawn; return the box (inches) that holds the figure and its caption."""
+    from matplotlib.transforms import Bbox
+
+    from tdlab.plots.layout import CAPTION_SIZE, LINE_SPACING, PAD, line_height, text_width, wrap
+
+    box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches
+    text = getattr(fig, "_tdlab_caption", None)
+    if not text:
+        return box.padded(PAD)
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    lines = wrap(text, max(box.width, 5.0), CAPTION_SIZE)
+    x0, top = max(box.x0, 0.0), box.y0 - 0.08
+    fig.text(x0 / width, top / height, "\n".join(lines), ha="left", va="top", fontsize=CAPTION_SIZE,
+             color="0.25", linespacing=LINE_SPACING)
+    right = max(box.x1, x0 + max(text_width(line, CAPTION_SIZE) for line in lines))
+    bottom = top - len(lines) * line_height(CAPTION_SIZE)
+    return Bbox.from_extents(min(box.x0, x0), bottom, right, box.y1).padded(PAD)
 
 
 def facet_keys(varying: dict[str, list], hints: dict) -> tuple[str | None, str | None, list[str]]:
