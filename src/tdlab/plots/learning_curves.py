@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from tdlab.plots.bands import band
 from tdlab.plots.layout import panel_grid, share_limits
 from tdlab.plots.layout import title as panel_title
 from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, caption, drawable, facet_keys, plt, save, short
@@ -32,7 +33,7 @@ def curve(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     window = smoothing_window(n)
     smooth = pd.DataFrame(returns.T).rolling(window, min_periods=1).mean().to_numpy().T
     idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
-    low, high = chunked_bootstrap_ci(smooth[:, idx])
+    low, high = band(smooth[:, idx])
     return idx, smooth[:, idx].mean(axis=0), low, high
 
 
@@ -140,7 +141,7 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                     if len(greedy):
                         per_seed = greedy.pivot_table(index="agent", columns="trained_episodes", values="return",
                                                       aggfunc="mean")
-                        g_low, g_high = bootstrap_ci(per_seed.to_numpy())
+                        g_low, g_high = band(per_seed.to_numpy())
                         g_x = per_seed.columns.to_numpy()
                         ax.plot(g_x, per_seed.mean(axis=0).to_numpy(), color=colour, lw=1.2, ls="--", marker="o",
                                 ms=3, label=f"{name} (greedy)")

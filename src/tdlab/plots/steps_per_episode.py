@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from tdlab.plots.bands import band
 from tdlab.plots.style import BAND, caption, plt, save
-from tdlab.results.stats import bootstrap_ci
 
 
 def steps_curves(episodes: pd.DataFrame, agents: pd.DataFrame, first: int | None = None) -> list[dict]:
@@ -42,7 +42,7 @@ def steps_curves(episodes: pd.DataFrame, agents: pd.DataFrame, first: int | None
             table = train[train["agent"].isin(healthy["agent"])].pivot(index="agent", columns="episode",
                                                                        values="length")
             steps = table.to_numpy(dtype=float)
-            low, high = bootstrap_ci(steps)
+            low, high = band(steps)
             item.update(x=table.columns.to_numpy() + 1, mean=steps.mean(axis=0), low=low, high=high)
         curves.append(item)
     return curves

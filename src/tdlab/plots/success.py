@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from tdlab.plots.bands import band
 from tdlab.plots.style import BAND, NoData, caption, plt, save
-from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300
 
@@ -45,7 +45,7 @@ def plot_cumulative_successes(episodes: pd.DataFrame, agents: pd.DataFrame, path
         counts = cumulative_successes(mine)
         n = counts.shape[1]
         idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
-        low, high = bootstrap_ci(counts[:, idx])
+        low, high = band(counts[:, idx])
         ax.plot(idx, counts[:, idx].mean(axis=0), color=colour, lw=1.4, label=label)
         ax.fill_between(idx, low, high, color=colour, alpha=0.2, lw=0)
     ax.set_xlabel("training episode")

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from tdlab.plots.bands import band
 from tdlab.plots.style import BAND, NoData, caption, drawable, plt, save, short
-from tdlab.results.stats import bootstrap_ci
 
 #: The episode ranges the figure can summarise: hint name → (words, line style, marker).
 RANGES = {"first": ("first", "-", "o"), "last": ("last", "--", "s")}
@@ -62,7 +62,7 @@ def sweep_points(episodes: pd.DataFrame, agents: pd.DataFrame, x: str, hue: str 
         row = {"config": int(config), "hue": first[hue] if hue else None, "x": first[x],
                "seeds": len(values), "mean": np.nan, "low": np.nan, "high": np.nan}
         if len(values):
-            low, high = bootstrap_ci(values[:, None])
+            low, high = band(values[:, None])
             row.update(mean=float(values.mean()), low=float(low[0]), high=float(high[0]))
         rows.append(row)
     table = pd.DataFrame(rows)

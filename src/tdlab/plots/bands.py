@@ -1,0 +1,84 @@
+"""The figures' bands: :func:`tdlab.results.stats.bootstrap_ci`'s interval, computed with numpy alone.
+
+A figure asks for the 95% percentile bootstrap interval of the mean over
+seeds at hundreds of points per line, for dozens of lines.  scipy's
+``bootstrap`` gathers every resample (2,000 × seeds × points values) and
+costs about a second per figure of a 36-configuration study, and importing
+``scipy.stats`` costs another second of every ``tdlab plot``.  The same
+resamples (the same generator, seed and draws as ``bootstrap_ci``) give the
+same interval as a product of two small matrices: each resample's mean is its counts of each
+seed times the seeds' values, divided by the number of seeds; the percentiles
+are numpy's linear quantiles, as scipy's.  The bounds equal
+``bootstrap_ci``'s up to floating-point rounding (tests/test_figure_layout.py
+compares them); ``summary.csv`` keeps using ``bootstrap_ci`` itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tdlab.results.stats import BOOTSTRAP_SEED, CONFIDENCE, N_RESAMPLES
+
+#: Largest counts matrix (resamples × seeds) built at once; more seeds go through scipy in chunks.
+MAX_COUNTS = N_RESAMPLES * 4096
+
+
+def resample_counts(n_seeds: int, n_resamples: int = N_RESAMPLES) -> np.ndarray:
+    """How often each seed is drawn in each resample (resamples × seeds), from ``bootstrap_ci``'s draws."""
+    draws = np.random.default_rng(BOOTSTRAP_SEED).integers(0, n_seeds, (n_resamples, n_seeds), dtype=np.int64)
+    rows = np.arange(n_resamples, dtype=np.int64)[:, None] * n_seeds
+    return np.bincount((draws + rows).ravel(), minlength=n_resamples * n_seeds).reshape(n_resamples, n_seeds)
+
+
+def band(samples: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high): the percentile bootstrap CI of the mean over axis 0 (seeds) of ``samples`` (seeds × points).
+
+    With one seed, or identical values at a point, the interval collapses onto
+    the mean, as in :func:`~tdlab.results.stats.bootstrap_ci`.
+    """
+    samples = np.asarray(samples, dtype=float)
+    if samples.ndim == 1:
+        samples = samples[:, None]
+    n_seeds = samples.shape[0]
+    mean = samples.mean(axis=0)
+    if n_seeds < 2:
+        return mean.copy(), mean.copy()
+    if N_RESAMPLES * n_seeds > MAX_COUNTS:
+        from tdlab.plots.learning_curves import chunked_bootstrap_ci
+
+        return chunked_bootstrap_ci(samples)
+    # points × resamples; einsum, not @: BLAS's threads would spin on a busy machine for so small a product
+    means = np.einsum("sp,rs->pr", samples, resample_counts(n_seeds).astype(float)) / n_seeds
+    alpha = (1 - confidence) / 2
+    low, high = linear_quantiles(means, (alpha, 1 - alpha))
+    flat = np.ptp(samples, axis=0) == 0
+    return np.where(flat, mean, low), np.where(flat, mean, high)
+
+
+def linear_quantiles(values: np.ndarray, quantiles: tuple[float, ...]) -> list[np.ndarray]:
+    """``np.quantile(values, q, axis=-1)`` (its default, linear method) for each q, by selection, not sorting.
+
+    Each quantile lies between two neighbouring order statistics: one is found
+    by partitioning the rows at it, the other is the largest value left of it
+    (or the smallest right of it), so no row is sorted.  The interpolation is
+    numpy's own (``_lerp``), so the values are ``np.quantile``'s.
+    """
+    n = values.shape[-1]
+    plan = []
+    for q in quantiles:
+        h = (n - 1) * q
+        below = min(int(np.floor(h)), n - 1)
+        kth = below + 1 if below + 1 < n and below < n / 2 else below   # the order statistic found directly
+        plan.append((h, below, kth))
+    part = np.partition(values, sorted({kth for _, _, kth in plan}), axis=-1)
+    out = []
+    for h, below, kth in plan:
+        if kth == below:
+            a = part[..., below]
+            c = part[..., below + 1:].min(axis=-1) if below + 1 < n else a
+        else:
+            a, c = part[..., :kth].max(axis=-1), part[..., kth]
+        t = h - below
+        diff = c - a
+        out.append(c - diff * (1 - t) if t >= 0.5 else a + diff * t)
+    return out
