@@ -12,6 +12,7 @@ The CLI (``tdlab run``) is a thin layer over :func:`prepare` and :func:`execute`
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +43,7 @@ class Prepared:
     compiled: list[bool]
     notices: list[str]  # what the overrides changed that the study file does not show (relabelled, merged)
     budget: Budget | None = None  # what the run needs, estimated before the agents were built
+    overrides: dict[str, Any] | None = None  # what was changed from the study (seeds=, episodes=, set=): run.json
 
     @property
     def total_episodes(self) -> int:
@@ -60,7 +62,8 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
     ``set`` takes dotted keys (``{"learner.alpha": 0.01}``) like the CLI's ``--set``.
     """
     notices: list[str] = []
-    raw = apply_overrides(read_study(study), {**overrides, **(set or {})}, notices)
+    changes = {**overrides, **(set or {})}
+    raw = apply_overrides(read_study(study), changes, notices)
     check_design(raw)
     validated, configurations = expand(raw, notices)
     spaces = [configuration_spaces(c.study, engine) for c in configurations]
@@ -68,7 +71,8 @@ def prepare(study: str | Path | dict | Study, *, engine: Engine = "auto", set: d
     budget.check_memory()
     budget.check_steps()
     agents, compiled = build_agents(configurations, engine, spaces)
-    return Prepared(raw, validated, configurations, agents, compiled, notices, budget)
+    return Prepared(raw, validated, configurations, agents, compiled, notices, budget,
+                    json.loads(json.dumps(changes, default=str)))  # as run.json will hold them
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
@@ -124,6 +128,7 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
         "agent_steps_per_second": (round(outcome.steps_this_run / simulation_seconds, 1)
                                    if simulation_seconds > 0 else None),
         "notices": list(prepared.notices),
+        "overrides": dict(prepared.overrides or {}),
         "learner_truncation": sorted({c.study.learner.truncation for c in prepared.configurations}),
         "executor": outcome.provenance,
         "budget": prepared.budget.as_dict() if prepared.budget else None,

@@ -20,6 +20,7 @@ from tdlab.plots.rows import figure_rows
 from tdlab.plots.style import NoData
 from tdlab.plots.success import plot_cumulative_successes, plot_test_success
 from tdlab.plots.sweep import plot_sweep
+from tdlab.plots.titles import run_title
 from tdlab.plots.value_heatmaps import plot_value_heatmaps
 from tdlab.plots.windowed import DEFAULT_WINDOW, plot_max_position, plot_windowed_returns
 
@@ -63,7 +64,7 @@ def plot_results(results, folder: str | Path) -> Figures:
 
     folder = Path(folder)
     hints = results.config.get("plots") or {}
-    title = str(results.config.get("name", ""))
+    title = run_title(results.config, results.run)  # the study's name, and what a modified run changed
     agents, summary = results.agents, results.summary
     columns = results.episode_columns()
     figures = Figures()

@@ -32,7 +32,9 @@ PAD = 0.12            # inches around the figure's content
 def _renderer():
     from matplotlib.backends.backend_agg import RendererAgg
 
-    return RendererAgg(1, 1, 72)  # 72 dpi: a pixel is a point
+    from tdlab.plots.style import DPI
+
+    return RendererAgg(1, 1, DPI)  # the figures' own resolution: glyphs are hinted to its pixels
 
 
 def text_width(text: str, size: float) -> float:
@@ -40,7 +42,7 @@ def text_width(text: str, size: float) -> float:
     if not text:
         return 0.0
     width, _, _ = _renderer().get_text_width_height_descent(text, FontProperties(size=size), ismath=False)
-    return width / 72
+    return width / _renderer().dpi
 
 
 def line_height(size: float) -> float:

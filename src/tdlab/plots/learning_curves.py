@@ -14,9 +14,9 @@ import numpy as np
 import pandas as pd
 
 from tdlab.plots.bands import band
-from tdlab.plots.layout import panel_grid, share_limits
+from tdlab.plots.layout import Margins, panel_grid, share_limits, text_width
 from tdlab.plots.layout import title as panel_title
-from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, caption, drawable, facet_keys, plt, save, short
+from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, drawable, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
@@ -170,7 +170,14 @@ def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Pa
         raise NoData(f"a final or test return lies beyond ±{MAX_DRAWABLE:g}, which cannot be drawn")
     labels = summary["label"].astype(str).tolist()
     y = np.arange(len(labels))
-    fig, ax = plt.subplots(figsize=(7.5, 0.28 * len(labels) + 1.4))
+    words = ("Circles: each seed's mean return over its last 10% of training episodes (ε-greedy behaviour), "
+             "then the mean over seeds; squares: the greedy test phase (ε = 0, no learning), mean over its "
+             "episodes and seeds. Bars: 95% bootstrap CI of the mean over seeds. Diverged seeds are left out "
+             "and counted.")
+    label_width = max(text_width(label, 7) for label in labels) if labels else 0.0
+    fig, axes = panel_grid(1, 1, panel=(6.0, 0.28 * len(labels) + 0.4), title=title, caption=words,
+                           margins=Margins(left=max(0.75, label_width + 0.25), right=0.3))
+    ax = axes[0, 0]
     err = np.vstack([mean - summary["final_return_ci_low"], summary["final_return_ci_high"] - mean])
     ax.errorbar(mean, y, xerr=np.nan_to_num(err), fmt="o", ms=4, capsize=2, label="training (last 10%)")
     if "test_return_mean" in summary:
@@ -186,9 +193,4 @@ def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Pa
     ax.set_xlabel("return (mean over seeds, 95% bootstrap CI)")
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    caption(fig, "Circles: each seed's mean return over its last 10% of training episodes (ε-greedy behaviour), "
-                 "then the mean over seeds; squares: the greedy test phase (ε = 0, no learning), mean over its "
-                 "episodes and seeds. Bars: 95% bootstrap CI of the mean over seeds. Diverged seeds are left out "
-                 "and counted.")
     return save(fig, path)

@@ -16,6 +16,7 @@ from matplotlib.colors import ListedColormap
 
 from tdlab.envs.labels import action_names, observation_labels
 from tdlab.plots.style import MAX_DRAWABLE, caption, drawable, plt, save
+from tdlab.plots.titles import suffix
 from tdlab.plots.value_heatmaps import slug
 
 POLICY_COLOURS = ["#4c72b0", "#dddddd", "#c44e52", "#55a868", "#8172b2", "#ccb974"]
@@ -87,8 +88,8 @@ def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] |
             ax.set_xlabel(labels[0])
         for row in axes:
             row[0].set_ylabel(labels[1])
-        fig.suptitle(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: greedy cells",
-                     fontsize=10)
+        fig.suptitle(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: greedy cells"
+                     + suffix(results.run), fontsize=10)
         caption(fig, "Q(s, a) of each action over the 2-D binned state before and after training, averaged over "
                      "seeds; a dot marks the cells where that action is greedy for the averaged table (ties to the "
                      "lowest action); the last column maps the greedy action.")

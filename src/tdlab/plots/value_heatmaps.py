@@ -17,6 +17,7 @@ import numpy as np
 
 from tdlab.envs.labels import observation_labels
 from tdlab.plots.style import MAX_DRAWABLE, caption, drawable, plt, save
+from tdlab.plots.titles import suffix
 
 
 def value_map(Q: np.ndarray, bins: list[int], keep: tuple[int, int]) -> np.ndarray:
@@ -85,7 +86,7 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
             fig.colorbar(mesh, ax=axes[0].tolist(), label="V(s) = max_a Q(s, a)")
         averaged = ", ".join(labels[d].split(" (")[0] for d in range(len(bins)) if d not in keep)
         fig.suptitle(f"{configuration.label} — mean over {len(members)} seeds"
-                     + (f", averaged over {averaged}" if averaged else ""), fontsize=10)
+                     + (f", averaged over {averaged}" if averaged else "") + suffix(results.run), fontsize=10)
         caption(fig, "The state value V(s) = max_a Q(s, a) of each cell of the binned state, from the Q-table stored "
                      "before that training episode ('end': after the last), averaged over the other dimensions' bins "
                      "and over seeds; one colour scale for all panels.")

@@ -71,7 +71,7 @@ def build_context(runs: Iterable[str | Path] | str | Path, curves: list[str] | N
     views = [read_run(folder, key, _anchor(i, key)) for i, (folder, key) in enumerate(zip(folders, keys))]
     several = len(views) > 1
     context: dict = {
-        "title": title or (views[0].name if not several else "Comparison: " + " vs ".join(v.name for v in views)),
+        "title": title or (views[0].title if not several else "Comparison: " + " vs ".join(v.title for v in views)),
         "runs": views,
         "several": several,
         "tdlab_version": __version__,

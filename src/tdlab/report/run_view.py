@@ -9,6 +9,7 @@ from pathlib import Path
 
 import yaml
 
+from tdlab.plots.titles import changes, run_title
 from tdlab.report import figures as figure_kinds
 from tdlab.report import tables
 from tdlab.results import rundir
@@ -38,7 +39,8 @@ class RunView:
     anchor: str                       # the HTML id of its section
     folder: str                       # the folder as given
     results: Results
-    name: str
+    name: str                         # the study's name (what --curve RUN:LABEL names a run by)
+    title: str                        # the name, and what the run changed (--seeds, --episodes, --set), if anything
     description: str
     facts: list[tuple[str, str]]
     study_yaml: str
@@ -262,7 +264,8 @@ def header_facts(results: Results) -> list[tuple[str, str]]:
     n_configs = len(labels_of(results))
     seeds = config.get("seeds")
     agents = results.run.get("agents", len(results.agents))
-    return [
+    changed = changes(results.run, limit=None)
+    return ([("modified", "this run changed the study: " + ", ".join(changed))] if changed else []) + [
         ("environment", f"{env.get('id', '?')}" + (f", capped at {env['max_episode_steps']} steps"
                                                    if env.get("max_episode_steps") else "")),
         ("learner", f"{learner.get('kind', '?')} {learner.get('rule', '')}".strip()
@@ -367,10 +370,12 @@ def read_run(folder: str | Path, key: str, anchor: str) -> RunView:
     name = str(config.get("name", path.name))
     return RunView(
         key=key, anchor=anchor, folder=str(folder), results=results, name=name,
+        title=run_title({"name": name}, results.run),
         description=str(config.get("description") or ""),
         facts=header_facts(results),
         study_yaml=yaml.safe_dump(config, sort_keys=False, allow_unicode=True),
-        summary=summary_table(results, f"Final performance of every configuration of {name}, over seeds"),
+        summary=summary_table(results, f"Final performance of every configuration of {run_title({'name': name}, results.run)}, "
+                                       "over seeds"),
         figures=figures, left_out=left_out, provenance=provenance(results, path),
         highlights=highlights(results.summary),
     )
