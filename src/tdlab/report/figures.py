@@ -77,7 +77,8 @@ def _final_returns(facts: RunFacts, _label: str | None) -> str:
 
 def _windowed(facts: RunFacts, _label: str | None) -> str:
     return (f"Training episodes (ε-greedy behaviour policy) in consecutive windows of {facts.window}, all "
-            f"{_seeds(facts)} pooled: the line is the average return of the window, the shaded band and dotted "
+            f"{_seeds(facts)} pooled, each drawn as a step across the episodes it spans: the line is the average "
+            "return of the window, the shaded band and dotted "
             "lines its minimum and maximum (the spread of single episodes, not a confidence interval).")
 
 
