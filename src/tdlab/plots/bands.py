@@ -19,6 +19,8 @@ import numpy as np
 
 from tdlab.results.stats import BOOTSTRAP_SEED, CONFIDENCE, N_RESAMPLES
 
+#: Up to this many seeds the resample means are an einsum (one thread); beyond, a BLAS product.
+SMALL_PRODUCT_SEEDS = 64
 #: Largest counts matrix (resamples × seeds) built at once; more seeds go through scipy in chunks.
 MAX_COUNTS = N_RESAMPLES * 4096
 
@@ -47,8 +49,11 @@ def band(samples: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.ndarra
         from tdlab.plots.learning_curves import chunked_bootstrap_ci
 
         return chunked_bootstrap_ci(samples)
-    # points × resamples; einsum, not @: BLAS's threads would spin on a busy machine for so small a product
-    means = np.einsum("sp,rs->pr", samples, resample_counts(n_seeds).astype(float)) / n_seeds
+    counts = resample_counts(n_seeds).astype(float)
+    if n_seeds <= SMALL_PRODUCT_SEEDS:  # einsum, not @: BLAS's threads would spin on a busy machine for so little
+        means = np.einsum("sp,rs->pr", samples, counts) / n_seeds               # points × resamples
+    else:
+        means = samples.T @ counts.T / n_seeds
     alpha = (1 - confidence) / 2
     low, high = linear_quantiles(means, (alpha, 1 - alpha))
     flat = np.ptp(samples, axis=0) == 0

@@ -165,3 +165,27 @@ def share_limits(axes, x: bool = True, y: bool = True) -> None:
                 ax.tick_params(labelbottom=False)
             if y and c > 0:
                 ax.tick_params(labelleft=False)
+
+
+def grid_lines(axes, alpha: float = 0.3) -> None:
+    """Light grid lines at the major ticks of each visible panel, two line collections per panel.
+
+    matplotlib's ``ax.grid()`` draws one line per tick, a few hundred artists
+    on a figure of many panels; once the ranges are final (after
+    :func:`share_limits`) the same lines are two artists per panel, drawn as
+    ``ax.grid`` draws them (below the lines, above the bands).
+    """
+    import numpy as np
+    from matplotlib.collections import LineCollection
+
+    colour, width = matplotlib.rcParams["grid.color"], matplotlib.rcParams["grid.linewidth"]
+    for ax in np.asarray(axes, dtype=object).flat:
+        if not ax.get_visible():
+            continue
+        for ticks, limits, transform, vertical in ((ax.get_xticks(), ax.get_xlim(), ax.get_xaxis_transform(), True),
+                                                   (ax.get_yticks(), ax.get_ylim(), ax.get_yaxis_transform(), False)):
+            low, high = sorted(limits)
+            inside = [t for t in ticks if low <= t <= high]
+            segments = [[(t, 0), (t, 1)] if vertical else [(0, t), (1, t)] for t in inside]
+            ax.add_collection(LineCollection(segments, colors=colour, linewidths=width, alpha=alpha, zorder=1.5,
+                                             transform=transform), autolim=False)

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.plots.bands import band
-from tdlab.plots.layout import Margins, panel_grid, share_limits, text_width
+from tdlab.plots.layout import Margins, grid_lines, panel_grid, share_limits, text_width
 from tdlab.plots.layout import title as panel_title
 from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, drawable, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
@@ -147,7 +147,6 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                                 ms=3, label=f"{name} (greedy)")
                         ax.fill_between(g_x, g_low, g_high, color=colour, alpha=0.12, lw=0)
             panel_title(ax, headings[r][c])
-            ax.grid(alpha=0.3)
             if r == len(row_values) - 1:
                 ax.set_xlabel("training episode")
             if c == 0:
@@ -157,6 +156,7 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
         for ax in axes.flat:
             ax.set_ylim(*y_range)
     share_limits(axes)
+    grid_lines(axes)
     return save(fig, path)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.plots.learning_curves import curve
-from tdlab.plots.layout import header_anchor, panel_grid, share_limits
+from tdlab.plots.layout import grid_lines, header_anchor, panel_grid, share_limits
 from tdlab.plots.layout import title as panel_title
 from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, drawable, save
 
@@ -67,7 +67,6 @@ def _per_configuration(episodes: pd.DataFrame, agents: pd.DataFrame, title: str,
         ax.set_visible(False)
     for index, (ax, text) in enumerate(zip(axes, titles)):
         panel_title(ax, text)
-        ax.grid(alpha=0.3)
         if index + cols >= n:  # the lowest panel of its column labels the x axis
             ax.set_xlabel("training episode")
         if index % cols == 0:
@@ -79,6 +78,7 @@ def _per_configuration(episodes: pd.DataFrame, agents: pd.DataFrame, title: str,
 def _legend(fig, handles) -> None:
     """The figure's one legend, in the band between its title and its panels; the panels share their axes' ranges."""
     share_limits(fig._tdlab_grid)
+    grid_lines(fig._tdlab_grid)
     fig.legend(handles=handles, loc="upper center", bbox_to_anchor=header_anchor(fig), ncol=len(handles),
                fontsize=8, frameon=False)
 
