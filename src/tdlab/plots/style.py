@@ -50,10 +50,15 @@ def save(fig, path: Path) -> Path:
 
 def _place_caption(fig):
     """Put the caption under everything drawn; return the box (inches) that holds the figure and its caption."""
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
     from matplotlib.transforms import Bbox
 
     from tdlab.plots.layout import CAPTION_SIZE, LINE_SPACING, PAD, line_height, text_width, wrap
 
+    engine = fig.get_layout_engine()
+    if engine is not None and not isinstance(engine, PlaceHolderLayoutEngine):
+        engine.execute(fig)           # a constrained layout places the axes now, once,
+        fig.set_layout_engine("none")  # and keeps them there: the box measured below stays true when saved
     box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches
     text = getattr(fig, "_tdlab_caption", None)
     if not text:
