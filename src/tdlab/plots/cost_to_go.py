@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tdlab.plots.style import caption, plt, save
+from tdlab.plots.layout import Margins, panel_grid
+from tdlab.plots.layout import title as panel_title
+from tdlab.plots.style import save
 
 GRID = 40  # points per dimension
 
@@ -36,15 +38,16 @@ def plot_cost_to_go(results, configurations, path: Path, low, high, labels=("pos
     from tdlab.agent import trained_agent
 
     agents = results.agents
-    n = len(configurations)
-    cols = min(n, 3)
-    rows = -(-n // cols)
-    fig = plt.figure(figsize=(4.6 * cols, 4.0 * rows + 0.4))
-    for k, configuration in enumerate(configurations):
-        members = agents[(agents["config"] == configuration.index) & agents["diverged_episode"].isna()]
+    healthy = [agents[(agents["config"] == c.index) & agents["diverged_episode"].isna()] for c in configurations]
+    headings = [f"{c.label} ({len(members)} seeds)" for c, members in zip(configurations, healthy)]
+    fig, axes = _surfaces_grid(headings, f"{title} — cost-to-go at the end of training",
+                               f"Each surface: −max_a q(s, a) of the learned weights after the last training episode "
+                               f"on a {GRID} × {GRID} grid of the observation space, averaged over the configuration's "
+                               "seeds (diverged seeds left out). With −1 per step and γ = 1 it estimates the steps left "
+                               "to the goal.")
+    for ax, heading, members in zip(axes, headings, healthy):
         trained = [trained_agent(results, int(a)) for a in members["agent"]]
-        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
-        ax.set_title(f"{configuration.label} ({len(trained)} seeds)", fontsize=9)
+        panel_title(ax, heading)
         if trained:
             P, V, C = cost_to_go(trained, low, high)
             PP, VV = np.meshgrid(P, V)
@@ -53,12 +56,20 @@ def plot_cost_to_go(results, configurations, path: Path, low, high, labels=("pos
         ax.set_ylabel(labels[1], fontsize=7)
         ax.set_zlabel("−max_a q(s, a)", fontsize=7)
         ax.tick_params(labelsize=6)
-    fig.suptitle(f"{title} — cost-to-go at the end of training", fontsize=10)
-    fig.tight_layout()
-    caption(fig, f"Each surface: −max_a q(s, a) of the learned weights after the last training episode on a "
-                 f"{GRID} × {GRID} grid of the observation space, averaged over the configuration's seeds "
-                 "(diverged seeds left out). With −1 per step and γ = 1 it estimates the steps left to the goal.")
     return save(fig, path)
+
+
+def _surfaces_grid(headings: list[str], title: str, caption: str):
+    """3-D panels three to a row, laid out once (:func:`tdlab.plots.layout.panel_grid`); the visible axes."""
+    n = len(headings)
+    cols = min(n, 3)
+    fig, grid = panel_grid(-(-n // cols), cols, panel=(4.4, 3.6), title=title, caption=caption,
+                           panel_titles=headings, subplot_kw={"projection": "3d"},
+                           margins=Margins(left=0.15, right=0.45, bottom=0.1, gap_x=0.35, gap_y=0.15))
+    axes = list(grid.flat)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
 
 
 def snapshot_surfaces(results, configuration, low, high, n: int = GRID) -> tuple[int | None, list[tuple]]:
@@ -101,21 +112,18 @@ def plot_cost_to_go_snapshots(results, configuration, path: Path, low, high, lab
     agent, surfaces = snapshot_surfaces(results, configuration, low, high)
     if not surfaces:
         raise NoData(f"configuration {configuration.label!r} has no healthy seed with snapshots")
-    cols = min(len(surfaces), 3)
-    rows = -(-len(surfaces) // cols)
-    fig = plt.figure(figsize=(4.6 * cols, 4.0 * rows + 0.4))
-    for k, (label, episode, P, V, C) in enumerate(surfaces):
-        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+    headings = [f"after {episode} episode{'s' if episode != 1 else ''}" for _, episode, *_ in surfaces]
+    fig, axes = _surfaces_grid(
+        headings, f"{title} — cost-to-go of one run: {configuration.label} (agent {agent})",
+        f"Each surface: −max_a q(s, a) of one run's weights stored after that many training episodes "
+        f"(snapshots), on a {GRID} × {GRID} grid of the observation space; the run is the "
+        "configuration's first seed that did not diverge. One z scale per panel, as the book's.")
+    for ax, heading, (label, episode, P, V, C) in zip(axes, headings, surfaces):
         PP, VV = np.meshgrid(P, V)
         ax.plot_surface(PP, VV, C, cmap="viridis", linewidth=0, antialiased=True)
-        ax.set_title(f"after {episode} episode{'s' if episode != 1 else ''}", fontsize=9)
+        panel_title(ax, heading)
         ax.set_xlabel(labels[0], fontsize=7)
         ax.set_ylabel(labels[1], fontsize=7)
         ax.set_zlabel("−max_a q(s, a)", fontsize=7)
         ax.tick_params(labelsize=6)
-    fig.suptitle(f"{title} — cost-to-go of one run: {configuration.label} (agent {agent})", fontsize=10)
-    fig.tight_layout()
-    caption(fig, f"Each surface: −max_a q(s, a) of one run's weights stored after that many training episodes "
-                 f"(snapshots), on a {GRID} × {GRID} grid of the observation space; the run is the "
-                 "configuration's first seed that did not diverge. One z scale per panel, as the book's.")
     return save(fig, path)
