@@ -210,7 +210,10 @@ def test_cli_writes_a_report_and_refuses_to_overwrite(runs, tmp_path):
     assert "<title>Lab 2: exploration</title>" in out.read_text()
     single = tmp_path / "single.html"
     assert runner.invoke(app, ["report", str(runs["cartpole"]), "-o", str(single), "--title", "My lab"]).exit_code == 0
-    assert "<h1>My lab</h1>" in single.read_text() and "Study <strong>cartpole-exploration</strong>" in single.read_text()
+    assert "<h1>My lab</h1>" in single.read_text()
+    # the run was made with seeds=, episodes= and test_episodes=: the page says so wherever it names the study
+    assert ("Study <strong>cartpole-exploration (modified: seeds=2, episodes=20, test_episodes=3)</strong>"
+            in single.read_text())
     single.unlink()
     before = out.read_bytes()
     again = runner.invoke(app, ["report", str(runs["cartpole"]), "--out", str(out)])
