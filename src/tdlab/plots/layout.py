@@ -148,14 +148,15 @@ def share_limits(axes, x: bool = True, y: bool = True) -> None:
 
     grid = np.asarray(axes, dtype=object)
     shown = [ax for ax in grid.flat if ax.get_visible()]
+    drawn = [ax for ax in shown if ax.has_data()] or shown  # an empty panel's default 0 … 1 is no range
     if not shown:
         return
     if x:
-        lows, highs = zip(*(ax.get_xlim() for ax in shown))
+        lows, highs = zip(*(ax.get_xlim() for ax in drawn))
         for ax in shown:
             ax.set_xlim(min(lows), max(highs))
     if y:
-        lows, highs = zip(*(ax.get_ylim() for ax in shown))
+        lows, highs = zip(*(ax.get_ylim() for ax in drawn))
         for ax in shown:
             ax.set_ylim(min(lows), max(highs))
     rows, cols = grid.shape

@@ -15,7 +15,9 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from tdlab.envs.labels import action_names, observation_labels
-from tdlab.plots.style import MAX_DRAWABLE, caption, drawable, plt, save
+from tdlab.plots.layout import Margins, panel_grid, share_limits
+from tdlab.plots.layout import title as panel_title
+from tdlab.plots.style import MAX_DRAWABLE, drawable, plt, save
 from tdlab.plots.titles import suffix
 from tdlab.plots.value_heatmaps import slug
 
@@ -25,6 +27,16 @@ POLICY_COLOURS = ["#4c72b0", "#dddddd", "#c44e52", "#55a868", "#8172b2", "#ccb97
 def mean_q_grid(tables: list[np.ndarray], bins: list[int]) -> np.ndarray:
     """Mean over seeds of ``Q[a, s]`` reshaped to ``(actions, bins[0], bins[1])``."""
     return np.mean([t.reshape((t.shape[0], *bins)) for t in tables], axis=0)
+
+
+#: Room between the action panels and the greedy-action panel for a row's colour bar, inches.
+COLOURBAR_ROOM = 0.85
+
+
+def _row_title(moment: dict) -> str:
+    if moment["label"] == "end":
+        return "after training"
+    return {"0": "before training"}.get(moment["label"], f"episode {moment['episode']}")
 
 
 def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] | None = None) -> list[Path]:
@@ -59,14 +71,22 @@ def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] |
         y_edges = np.linspace(low[1], high[1], bins[1] + 1)
         centres_x = (x_edges[:-1] + x_edges[1:]) / 2
         centres_y = (y_edges[:-1] + y_edges[1:]) / 2
-        fig, axes = plt.subplots(len(chosen), n_actions + 1, squeeze=False, sharex=True, sharey=True,
-                                 figsize=(3.4 * (n_actions + 1) + 0.8, 3.0 * len(chosen) + 0.6),
-                                 constrained_layout=True)
+        row_titles = [_row_title(moment) for moment in chosen]
+        headings = [f"{t}: Q(s, {n})" for t in row_titles for n in names] + [f"{t}: greedy action" for t in row_titles]
+        fig, axes = panel_grid(len(chosen), n_actions + 1, panel=(2.9, 2.4), panel_titles=headings,
+                               title=(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: "
+                                      "greedy cells" + suffix(results.run)),
+                               caption=("Q(s, a) of each action over the 2-D binned state before and after training, "
+                                        "averaged over seeds; a dot marks the cells where that action is greedy for "
+                                        "the averaged table (ties to the lowest action); the last column maps the "
+                                        "greedy action."),
+                               margins=Margins(left=0.9, right=0.2 + COLOURBAR_ROOM, bottom=0.55, gap_x=0.25))
+        width = fig.get_figwidth()
+        for row in axes:  # the greedy-action column moves right, making room for the row's colour bar
+            box = row[n_actions].get_position()
+            row[n_actions].set_position([box.x0 + COLOURBAR_ROOM / width, box.y0, box.width, box.height])
         policy_cmap = ListedColormap(POLICY_COLOURS[:n_actions])
-        for r, (moment, Q) in enumerate(zip(chosen, grids)):
-            row_title = {"0": "before training"}.get(moment["label"], f"episode {moment['episode']}")
-            if moment["label"] == "end":
-                row_title = "after training"
+        for r, (row_title, Q) in enumerate(zip(row_titles, grids)):
             if Q is None:
                 continue
             greedy = Q.argmax(axis=0)
@@ -76,22 +96,20 @@ def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] |
                 mesh = ax.pcolormesh(x_edges, y_edges, Q[a].T, vmin=vmin, vmax=vmax, cmap="viridis", shading="flat")
                 gx, gy = np.nonzero(greedy == a)
                 ax.scatter(centres_x[gx], centres_y[gy], s=6, c="white", edgecolors="black", linewidths=0.3)
-                ax.set_title(f"{row_title}: Q(s, {names[a]})", fontsize=8)
-            fig.colorbar(mesh, ax=axes[r][:n_actions].tolist(), shrink=0.9, label="Q")
+                panel_title(ax, f"{row_title}: Q(s, {names[a]})", 8)
+            last = axes[r][n_actions - 1].get_position()
+            cax = fig.add_axes([last.x1 + 0.12 / width, last.y0 + 0.05 * last.height, 0.14 / width, 0.9 * last.height])
+            fig.colorbar(mesh, cax=cax, label="Q")
             ax = axes[r][n_actions]
             ax.pcolormesh(x_edges, y_edges, greedy.T, cmap=policy_cmap, vmin=-0.5, vmax=n_actions - 0.5,
                           shading="flat")
-            ax.set_title(f"{row_title}: greedy action", fontsize=8)
+            panel_title(ax, f"{row_title}: greedy action", 8)
             handles = [plt.Rectangle((0, 0), 1, 1, color=POLICY_COLOURS[a]) for a in range(n_actions)]
             ax.legend(handles, names, fontsize=6, loc="upper left")
         for ax in axes[-1]:
             ax.set_xlabel(labels[0])
         for row in axes:
             row[0].set_ylabel(labels[1])
-        fig.suptitle(f"{configuration.label} — Q-values (mean over {len(members)} seeds); dots: greedy cells"
-                     + suffix(results.run), fontsize=10)
-        caption(fig, "Q(s, a) of each action over the 2-D binned state before and after training, averaged over "
-                     "seeds; a dot marks the cells where that action is greedy for the averaged table (ties to the "
-                     "lowest action); the last column maps the greedy action.")
+        share_limits(axes)
         written.append(save(fig, folder / name))
     return written
