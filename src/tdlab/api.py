@@ -12,6 +12,7 @@ The CLI (``tdlab run``) is a thin layer over :func:`prepare` and :func:`execute`
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,7 @@ class Prepared:
     compiled: list[bool]
     notices: list[str]  # what the overrides changed that the study file does not show (relabelled, merged)
     budget: Budget | None = None  # what the run needs, estimated before the agents were built
+    overrides: dict[str, Any] | None = None  # what was changed from the study (seeds=, episodes=, set=): run.json
 
     @property
     def total_episodes(self) -> int:
@@ -74,7 +76,8 @@ def prepare(study: str | Path | dict | Study | ResolvedStudy, *, engine: Engine 
     budget.check_memory()
     budget.check_steps()
     agents, compiled = build_agents(configurations, engine, spaces)
-    return Prepared(resolved.raw, resolved.study, configurations, agents, compiled, resolved.notices, budget)
+    return Prepared(resolved.raw, resolved.study, configurations, agents, compiled, resolved.notices, budget,
+                    json.loads(json.dumps(resolved.overrides, default=str)))  # as run.json will hold them
 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
@@ -146,6 +149,7 @@ def _gather(prepared: Prepared, outcome, start: float) -> Results:
         "agent_steps_per_second": (round(outcome.steps_this_run / simulation_seconds, 1)
                                    if simulation_seconds > 0 else None),
         "notices": list(prepared.notices),
+        "overrides": dict(prepared.overrides or {}),
         "learner_truncation": sorted({c.study.learner.truncation for c in prepared.configurations}),
         "executor": outcome.provenance,
         "budget": prepared.budget.as_dict() if prepared.budget else None,

@@ -13,7 +13,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, caption, drawable, facet_keys, plt, save, short
+from tdlab.plots.bands import band
+from tdlab.plots.layout import Margins, grid_lines, panel_grid, share_limits, text_width
+from tdlab.plots.layout import title as panel_title
+from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, drawable, facet_keys, plt, save, short
 from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
@@ -30,7 +33,7 @@ def curve(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     window = smoothing_window(n)
     smooth = pd.DataFrame(returns.T).rolling(window, min_periods=1).mean().to_numpy().T
     idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
-    low, high = chunked_bootstrap_ci(smooth[:, idx])
+    low, high = band(smooth[:, idx])
     return idx, smooth[:, idx].mean(axis=0), low, high
 
 
@@ -83,13 +86,26 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     row_key, col_key, hue_keys = facet_keys(varying, hints)
     row_values = varying[row_key] if row_key else [None]
     col_values = varying[col_key] if col_key else [None]
-    fig, axes = plt.subplots(len(row_values), len(col_values), squeeze=False, sharex=True, sharey=True,
-                             figsize=(4.2 * len(col_values) + 1.5, 3.0 * len(row_values) + 0.6))
     evals = episodes[episodes["phase"] == "eval"]
     has_eval = len(evals) > 0 and "trained_episodes" in episodes.columns
     configs = agents.drop_duplicates("config")
     hue_values = list(dict.fromkeys(tuple(r) for r in configs[hue_keys].itertuples(index=False))) if hue_keys else [()]
     colours = plt.get_cmap("viridis" if len(hue_values) > 6 else "tab10")
+    y_range = hints.get("y_range")
+    n_seeds = agents.groupby("config").size().max()
+    window = smoothing_window(int(healthy_train["episode"].max()) + 1)
+    greedy_words = (" Dashed lines with dots: the greedy policy (ε = 0, no learning), mean of the evaluation "
+                    "episodes run after that many training episodes." if has_eval else "")
+    words = (f"Solid lines: the ε-greedy behaviour policy's return while it learns, smoothed by a rolling mean "
+             f"over {window} episodes per seed, then averaged over seeds; {BAND}.{greedy_words} "
+             "Diverged seeds are left out and counted in the legend."
+             + (f" The y axis is fixed to {y_range[0]:g} … {y_range[1]:g} (plots.learning_curves.y_range): "
+                "returns outside it are cut off." if y_range is not None else ""))
+    headings = [[", ".join(f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k) for cv in col_values]
+                for rv in row_values]
+    fig, axes = panel_grid(len(row_values), len(col_values), panel=(4.0, 2.5), caption=words,
+                           title=f"{title} — return per training episode, mean over {n_seeds} seeds",
+                           panel_titles=[h for row in headings for h in row])
     for r, rv in enumerate(row_values):
         for c, cv in enumerate(col_values):
             ax = axes[r][c]
@@ -125,34 +141,22 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                     if len(greedy):
                         per_seed = greedy.pivot_table(index="agent", columns="trained_episodes", values="return",
                                                       aggfunc="mean")
-                        g_low, g_high = bootstrap_ci(per_seed.to_numpy())
+                        g_low, g_high = band(per_seed.to_numpy())
                         g_x = per_seed.columns.to_numpy()
                         ax.plot(g_x, per_seed.mean(axis=0).to_numpy(), color=colour, lw=1.2, ls="--", marker="o",
                                 ms=3, label=f"{name} (greedy)")
                         ax.fill_between(g_x, g_low, g_high, color=colour, alpha=0.12, lw=0)
-            heading = [f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k]
-            ax.set_title(", ".join(heading), fontsize=9)
-            ax.grid(alpha=0.3)
+            panel_title(ax, headings[r][c])
             if r == len(row_values) - 1:
                 ax.set_xlabel("training episode")
             if c == 0:
                 ax.set_ylabel("return")
             ax.legend(fontsize=7, loc="best")
-    y_range = hints.get("y_range")
     if y_range is not None:
         for ax in axes.flat:
             ax.set_ylim(*y_range)
-    n_seeds = agents.groupby("config").size().max()
-    window = smoothing_window(int(healthy_train["episode"].max()) + 1)
-    fig.suptitle(f"{title} — return per training episode, mean over {n_seeds} seeds", fontsize=10)
-    fig.tight_layout()
-    greedy_words = (" Dashed lines with dots: the greedy policy (ε = 0, no learning), mean of the evaluation "
-                    "episodes run after that many training episodes." if has_eval else "")
-    caption(fig, f"Solid lines: the ε-greedy behaviour policy's return while it learns, smoothed by a rolling mean "
-                 f"over {window} episodes per seed, then averaged over seeds; {BAND}.{greedy_words} "
-                 "Diverged seeds are left out and counted in the legend."
-                 + (f" The y axis is fixed to {y_range[0]:g} … {y_range[1]:g} (plots.learning_curves.y_range): "
-                    "returns outside it are cut off." if y_range is not None else ""))
+    share_limits(axes)
+    grid_lines(axes)
     return save(fig, path)
 
 
@@ -166,7 +170,14 @@ def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Pa
         raise NoData(f"a final or test return lies beyond ±{MAX_DRAWABLE:g}, which cannot be drawn")
     labels = summary["label"].astype(str).tolist()
     y = np.arange(len(labels))
-    fig, ax = plt.subplots(figsize=(7.5, 0.28 * len(labels) + 1.4))
+    words = ("Circles: each seed's mean return over its last 10% of training episodes (ε-greedy behaviour), "
+             "then the mean over seeds; squares: the greedy test phase (ε = 0, no learning), mean over its "
+             "episodes and seeds. Bars: 95% bootstrap CI of the mean over seeds. Diverged seeds are left out "
+             "and counted.")
+    label_width = max(text_width(label, 7) for label in labels) if labels else 0.0
+    fig, axes = panel_grid(1, 1, panel=(6.0, 0.28 * len(labels) + 0.4), title=title, caption=words,
+                           margins=Margins(left=max(0.75, label_width + 0.25), right=0.3))
+    ax = axes[0, 0]
     err = np.vstack([mean - summary["final_return_ci_low"], summary["final_return_ci_high"] - mean])
     ax.errorbar(mean, y, xerr=np.nan_to_num(err), fmt="o", ms=4, capsize=2, label="training (last 10%)")
     if "test_return_mean" in summary:
@@ -182,9 +193,4 @@ def plot_final_returns(summary: pd.DataFrame, path: Path, title: str = "") -> Pa
     ax.set_xlabel("return (mean over seeds, 95% bootstrap CI)")
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    caption(fig, "Circles: each seed's mean return over its last 10% of training episodes (ε-greedy behaviour), "
-                 "then the mean over seeds; squares: the greedy test phase (ε = 0, no learning), mean over its "
-                 "episodes and seeds. Bars: 95% bootstrap CI of the mean over seeds. Diverged seeds are left out "
-                 "and counted.")
     return save(fig, path)
