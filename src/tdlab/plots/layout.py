@@ -137,6 +137,10 @@ def title(ax, text: str, size: float = PANEL_TITLE_SIZE) -> None:
     ax.set_title(text, fontsize=size, y=1.0, pad=4)
 
 
+#: Intervals between major ticks on a panel of a grid (:func:`share_limits`).
+PANEL_TICKS = 4
+
+
 def share_limits(axes, x: bool = True, y: bool = True) -> None:
     """Give the visible panels of a grid one x range and/or one y range (the union of their own), once.
 
@@ -159,6 +163,13 @@ def share_limits(axes, x: bool = True, y: bool = True) -> None:
         lows, highs = zip(*(ax.get_ylim() for ax in drawn))
         for ax in shown:
             ax.set_ylim(min(lows), max(highs))
+    # Small multiples read with a few ticks; each tick costs two lines and a label to make and draw.
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in shown:
+        for axis, limited in ((ax.xaxis, x), (ax.yaxis, y)):
+            if limited and axis.get_scale() == "linear":
+                axis.set_major_locator(MaxNLocator(nbins=PANEL_TICKS, steps=[1, 2, 2.5, 5, 10]))
     rows, cols = grid.shape
     for r in range(rows):
         for c in range(cols):

@@ -29,6 +29,10 @@ def caption(fig, text: str) -> None:
     fig._tdlab_caption = text
 
 
+#: zlib level of the PNG files (1 fastest … 9 smallest; matplotlib's default is 6).
+PNG_COMPRESSION = 1
+
+
 def save(fig, path: Path) -> Path:
     """Write ``fig`` as a PNG at :data:`DPI` and close it.
 
@@ -40,10 +44,12 @@ def save(fig, path: Path) -> Path:
     again.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
+    # zlib level 1: a figure of many panels encodes several times faster, in a file about a fifth larger.
+    png = {"compress_level": PNG_COMPRESSION}
     if getattr(fig, "_tdlab_laid_out", False):
-        fig.savefig(path, dpi=DPI)
+        fig.savefig(path, dpi=DPI, pil_kwargs=png)
     else:
-        fig.savefig(path, dpi=DPI, bbox_inches=_place_caption(fig))
+        fig.savefig(path, dpi=DPI, bbox_inches=_place_caption(fig), pil_kwargs=png)
     plt.close(fig)
     return path
 
