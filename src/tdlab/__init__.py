@@ -17,6 +17,9 @@ from tdlab import _compile_cache  # noqa: E402,F401  (numba's cache folder, set 
 
 import tdlab.envs  # noqa: E402,F401  (registers tdlab's environments with Gymnasium when it is imported)
 from tdlab.errors import UserError  # noqa: E402
+# Eager, and light (its heavy parts load when a report is written): ``tdlab.report`` is also the name of a
+# subpackage, which importing it would otherwise bind here in place of the function.
+from tdlab.report import report  # noqa: E402
 
 __all__ = ["run", "presets", "report", "Results", "UserError", "__version__"]
 
@@ -24,7 +27,6 @@ __all__ = ["run", "presets", "report", "Results", "UserError", "__version__"]
 _LAZY = {
     "run": ("tdlab.api", "run"),
     "presets": ("tdlab.experiment.study", "preset_descriptions"),
-    "report": ("tdlab.report", "report"),
     "Results": ("tdlab.results.results", "Results"),
 }
 
