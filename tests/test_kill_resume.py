@@ -124,8 +124,11 @@ def test_sigkill_and_sigterm_at_every_moment_end_in_the_uninterrupted_folder(stu
     # 3. The next resume runs the rest, keeps the final state, and is killed inside the final write.
     kill_when_paused(start(study_file, out, "--resume", pause="final-write"), "final-write")
     assert rundir.holds_kept_work(out) and not rundir.is_run_folder(out)
+    assert list(out.parent.glob(f".{out.name}.partial-*")), "the killed write leaves its staging folder"
     # 4. The next has nothing left to simulate: killed between the simulation and the write.
     kill_when_paused(start(study_file, out, "--resume", pause="simulation-end"), "simulation-end")
     # 5. And the last writes the folder.
     finish(study_file, out)
     assert_same_run_folder(uninterrupted, out)
+    # The resumes tidied what the killed writes left beside the folder: only the folders themselves remain.
+    assert not list(out.parent.glob(f".{out.name}.*")), sorted(p.name for p in out.parent.iterdir())
