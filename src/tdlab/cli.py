@@ -129,7 +129,7 @@ def run(
     episodes: Optional[int] = typer.Option(None, "--episodes", help="Training episodes per agent."),
     assignments: List[str] = typer.Option([], "--set", help="Override KEY=VALUE (dotted key, YAML value); repeatable."),
     engine: str = typer.Option("auto", "--engine", help="auto, compiled or python."),
-    force: bool = typer.Option(False, "--force", help="Replace a non-empty --out folder."),
+    force: bool = typer.Option(False, "--force", help="Replace an --out folder holding an earlier tdlab run (never one with anything else in it)."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Threads of the compiled engine (default: all cores)."),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the figures into DIR/plots."),
     executor: str = typer.Option("local", "--executor", help="local (this process) or ray (Ray tasks, see docs/cluster.md)."),
