@@ -33,3 +33,15 @@ def assert_same_run_folder(a: Path, b: Path) -> None:
             assert (a / name).read_bytes() == (b / name).read_bytes(), name
         else:
             assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def interrupt_after(calls: int):
+    """A progress callback that acts as Ctrl-C arriving during the ``calls``-th block of episodes."""
+    seen = [0]
+
+    def progress(episodes: int, steps: int) -> None:
+        seen[0] += 1
+        if seen[0] == calls:
+            raise KeyboardInterrupt
+
+    return progress

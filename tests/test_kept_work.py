@@ -25,7 +25,7 @@ from tdlab.executors.resume import LOCAL_PIECE, MANIFEST_FILE
 from tdlab.results import rundir
 
 from conftest import tiny_linear_study
-from run_folders import assert_same_run_folder
+from run_folders import assert_same_run_folder, interrupt_after
 
 runner = CliRunner()
 COLUMNS = {"COLUMNS": "400"}
@@ -211,17 +211,6 @@ def test_sigterm_stops_a_run_like_ctrl_c_and_leaves_the_default_handler_after(st
 
 
 # ------------------------------------------------------------------ damaged kept work
-def interrupt_after(calls: int):
-    seen = [0]
-
-    def progress(episodes: int, steps: int) -> None:
-        seen[0] += 1
-        if seen[0] == calls:
-            raise KeyboardInterrupt
-
-    return progress
-
-
 @pytest.fixture
 def interrupted(study_file, tmp_path):
     """The folder of an interrupted run: local.npz, its manifest and its record parts."""

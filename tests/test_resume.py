@@ -23,25 +23,13 @@ from tdlab.experiment.study import read_study
 from tdlab.results import rundir
 
 from conftest import tiny_linear_study
-from run_folders import assert_same_run_folder
+from run_folders import assert_same_run_folder, interrupt_after
 
 runner = CliRunner()
 
 
 def tiny_tabular_study() -> dict:
     return dict(read_study("mountaincar"), episodes=40, seeds=3, test_episodes=2, snapshots=[0, 1, "half", "end"])
-
-
-def interrupt_after(calls: int):
-    """A progress callback that acts as Ctrl-C arriving during the ``calls``-th block of episodes."""
-    seen = [0]
-
-    def progress(episodes: int, steps: int) -> None:
-        seen[0] += 1
-        if seen[0] == calls:
-            raise KeyboardInterrupt
-
-    return progress
 
 
 @pytest.fixture(scope="module")

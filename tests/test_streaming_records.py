@@ -16,6 +16,8 @@ from tdlab.engine.accumulators import StreamingMean, program
 from tdlab.engine.records import EpisodeLog
 from tdlab.experiment.study import expand, read_study
 
+from run_folders import interrupt_after
+
 CHAIN = {
     "name": "chain", "env": {"id": "tdlab/Chain-v0", "n_states": 4, "max_episode_steps": 3},
     "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 0.9}, "exploration": {"epsilon": 0.2},
@@ -206,18 +208,6 @@ def test_results_load_reads_a_small_file_at_once_and_a_large_one_lazily(tmp_path
 
 
 # ------------------------------------------------------------------------- resume
-def interrupt_after(calls: int):
-    """A progress callback that acts as Ctrl-C arriving during the ``calls``-th block of episodes."""
-    seen = [0]
-
-    def progress(episodes: int, steps: int) -> None:
-        seen[0] += 1
-        if seen[0] == calls:
-            raise KeyboardInterrupt
-
-    return progress
-
-
 def test_a_run_resumed_twice_keeps_its_records_beside_the_kept_work_and_ends_with_the_same_folder(
         tmp_path, monkeypatch):
     from run_folders import assert_same_run_folder
