@@ -10,7 +10,8 @@ import pandas as pd
 
 #: Keys of run.json that say how a run went, not what it found.
 PROVENANCE_KEYS = {"executor", "seconds", "compile_seconds", "simulation_seconds", "agent_steps_per_second", "threads",
-                   "date", "machine", "python"}
+                   "date", "machine", "python",
+                   "agent_steps_this_run"}  # how the work was split between runs, not what it computed
 
 
 def assert_same_run_folder(a: Path, b: Path) -> None:

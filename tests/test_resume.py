@@ -193,3 +193,12 @@ def test_ctrl_c_on_the_command_line_keeps_the_work_and_resume_finishes_it(tmp_pa
     uninterrupted = tmp_path / "uninterrupted"
     tdlab.run(str(study), out=uninterrupted, plots=False)  # the same file, so config.yaml keeps its key order
     assert_same_run_folder(uninterrupted, out)
+    # One number for one thing: the summary line says the steps this resume simulated, at run.json's rate.
+    run = json.loads((out / rundir.RUN_FILE).read_text())
+    assert 0 < run["agent_steps_this_run"] < run["agent_steps"]
+    assert run["agent_steps_per_second"] == round(run["agent_steps_this_run"] / run["simulation_seconds"], 1) or \
+        abs(run["agent_steps_per_second"] * run["simulation_seconds"] - run["agent_steps_this_run"]) < 1e-3 * run[
+            "agent_steps_this_run"]
+    line = " ".join(resumed.stdout.split())
+    assert (f"{run['agent_steps_this_run']:,} agent-steps in {run['simulation_seconds']:.1f} s of simulation "
+            f"({run['agent_steps_per_second']:,.0f} per second) (of {run['agent_steps']:,} in all") in line, line

@@ -143,6 +143,7 @@ def _gather(prepared: Prepared, outcome, start: float) -> Results:
         "agents": len(prepared.agents),
         "configurations": len(prepared.configurations),
         "agent_steps": int(log.steps),
+        "agent_steps_this_run": int(outcome.steps_this_run),  # a resumed run simulated only these
         "seconds": round(seconds, 3),
         "compile_seconds": round(log.compile_seconds, 6),
         "simulation_seconds": round(simulation_seconds, 6),

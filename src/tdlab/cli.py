@@ -215,6 +215,8 @@ def run(
                 bar.update(task, description=f"training ({text})")
 
             results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status)
+            # The bar's last word is the summary's figure (the same steps over the same seconds, from run.json).
+            bar.update(task, rate=f"{results.run.get('agent_steps_per_second') or 0:,.0f} agent-steps/s")
         phase[0] = "writing"
         with console.status("writing the run folder") as writing:
             def drawing() -> None:  # the data files are in place
@@ -262,8 +264,11 @@ def run(
                   f"agents.csv has the episode where each did)", highlight=False)
     rate = results.run.get("agent_steps_per_second") or 0
     compile_seconds = results.run.get("compile_seconds", 0.0)
-    out.print(f"{results.run['agent_steps']:,} agent-steps in {results.run['simulation_seconds']:.1f} s of simulation "
-              f"({rate:,.0f} per second)")
+    # One number for one thing: the steps this process simulated, over the seconds it simulated (run.json's).
+    this_run, in_all = results.run.get("agent_steps_this_run", results.run["agent_steps"]), results.run["agent_steps"]
+    earlier = f" (of {in_all:,} in all: the rest were simulated before the resume)" if this_run != in_all else ""
+    out.print(f"{this_run:,} agent-steps in {results.run['simulation_seconds']:.1f} s of simulation "
+              f"({rate:,.0f} per second){earlier}")
     if compile_seconds >= 1.0:
         out.print(f"compiling the engine took {compile_seconds:.1f} s more (once per tdlab version and kind of "
                   "study: the compiled code is cached, so later runs start in seconds)")
