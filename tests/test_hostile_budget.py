@@ -32,7 +32,7 @@ def refused(args: list[str], env: dict | None = None) -> str:
 
 def no_agent_is_built(monkeypatch):
     """Make building agents fail: a refusal before allocating must come before it."""
-    import tdlab.api
+    import tdlab.experiment.study
 
     def refuse(*args, **kwargs):
         raise AssertionError("agents were built before the budget refused the run")
@@ -67,12 +67,12 @@ def test_a_step_cap_that_cannot_be_reached_in_months_is_refused(tmp_path):
 
 
 def test_a_grid_of_ten_billion_configurations_is_refused_before_expanding(monkeypatch):
-    import tdlab.api
+    import tdlab.experiment.study
 
     def refuse(*args, **kwargs):
         raise AssertionError("the grid was expanded")
 
-    monkeypatch.setattr(tdlab.api, "expand", refuse)
+    monkeypatch.setattr(tdlab.experiment.study, "expand", refuse)  # what tdlab.api.prepare resolves with
     grid = {f"learner.{k}": [0.1] * 10 for k in ("alpha", "gamma")}
     grid.update({f"env.k{i}": list(range(10)) for i in range(8)})
     with pytest.raises(UserError, match=f"grid: expands to 10,000,000,000 configurations .* limit of {MAX_CONFIGURATIONS:,}"):

@@ -104,7 +104,8 @@ def test_one_run_in_chromium_loads_every_image_from_itself_and_sorts(browser, ru
         assert opened.js("document.images.length") == n_png
         opened.page.screenshot(path=str(tmp_path / "desktop.png"), full_page=True)
         assert (tmp_path / "desktop.png").stat().st_size > 50_000
-        assert opened.js("document.querySelector('h1').textContent") == "robot-collision-avoidance"
+        heading = opened.js("document.querySelector('h1').textContent")  # a modified run says what changed
+        assert heading.startswith("robot-collision-avoidance (modified: seeds=2, episodes=20"), heading
         assert opened.js("document.querySelector('details.study').open") is False
     cartpole = tdlab.report(runs["cartpole"], out=tmp_path / "cartpole.html")
     with Opened(browser, cartpole, DESKTOP) as opened:
