@@ -135,7 +135,8 @@ def test_ray_address_in_the_environment_is_the_address_that_is_checked(tmp_path,
 
 
 def test_the_cli_refuses_an_unreachable_auto_before_building_anything(tmp_path, monkeypatch):
-    pytest.importorskip("ray")
+    import ray  # noqa: F401  (the test extra installs it; --executor ray needs it to get this far)
+
     no_agent_is_built(monkeypatch)
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump(tiny_linear_study()))
