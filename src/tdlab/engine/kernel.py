@@ -14,18 +14,13 @@ from typing import Callable
 import numpy as np
 
 
-def interleaved_order(n_agents: int, n_threads: int) -> np.ndarray:
-    """Agents ``t, t+T, t+2T, …`` for thread block ``t``, one after the other (the blocks of :func:`thread_blocks`).
-
-    Agents are configuration-major, and configurations differ in cost (a
-    learner that balances the pole runs 10× longer episodes); a contiguous split
-    would give one thread the cheap configurations and another the dear ones.
-    """
-    return np.concatenate([np.arange(t, n_agents, n_threads) for t in range(n_threads)]).astype(np.int64)
-
-
 def thread_blocks(n_agents: int, n_threads: int) -> list[np.ndarray]:
-    """Each thread's agents: block ``t`` of :func:`interleaved_order` (no agent in two blocks, none left out).
+    """Each thread's agents: ``t, t+T, t+2T, …`` for block ``t`` (no agent in two blocks, none left out).
+
+    Interleaved, not contiguous: agents are configuration-major, and
+    configurations differ in cost (a learner that balances the pole runs 10×
+    longer episodes); a contiguous split would give one thread the cheap
+    configurations and another the dear ones.
 
     The kernel's ``run_population`` runs one block; the caller runs the blocks
     on ``n_threads`` threads at once (:func:`run_blocks`).  Empty blocks (more
