@@ -121,8 +121,7 @@ def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6,
     if not 0.0 <= potential_gamma <= 1.0:
         raise UserError(f"env.potential_gamma: a discount in [0, 1] (got {potential_gamma})")
     block = params[P_TERRAIN:P_POTENTIAL]
-    track = np.linspace(min_position, max_position, 20001)
-    u_min = min(potential_energy(block, x) for x in track)
+    u_min = lowest_potential_energy(block, np.linspace(min_position, max_position, 20001))
     u_range = potential_energy(block, goal_position) - u_min
     if reward == "potential" and not u_range > 0:
         raise UserError("env.reward: potential shaping needs the goal above the track's lowest point")
@@ -137,6 +136,15 @@ def make_params(terrain_spec="mountaincar", min_position=-1.2, max_position=0.6,
 def potential_energy(block, x):
     """U(x) = GRAVITY · h(x) / 1.35: the law of motion's potential energy per unit mass."""
     return GRAVITY * terrains.height(block, x) / terrains.SLOPE_SCALE
+
+
+@njit(cache=True)
+def lowest_potential_energy(block, track):
+    """min over the points of ``track`` of U(x): the zero of the potential (one compiled loop, not 20,001 calls)."""
+    lowest = np.inf
+    for x in track:
+        lowest = min(lowest, potential_energy(block, x))
+    return lowest
 
 
 @njit(cache=True)
