@@ -16,11 +16,12 @@ without counting.
 from __future__ import annotations
 
 import gc
+import json
+import os
+import subprocess
+import sys
 
 import numpy as np
-
-import tdlab
-from tdlab.features import normalize
 
 
 def _holds_array(numba_type) -> bool:
@@ -46,7 +47,11 @@ def uncounted_array_returns() -> list[str]:
     return found
 
 
-def test_parts_returning_arrays_are_never_compiled_as_uncounted_calls():
+def run_every_dense_part_on_both_engines() -> None:
+    """Every dense encoder and scaling on both engines, then a counting caller of the shared scalings."""
+    import tdlab
+    from tdlab.features import normalize
+
     features = [
         {"kind": "random_units", "scales": [1.0], "units_per_scale": 8, "normalize": "standardize"},
         {"kind": "random_units", "scales": [1.0], "units_per_scale": 8},
@@ -66,4 +71,20 @@ def test_parts_returning_arrays_are_never_compiled_as_uncounted_calls():
     for _ in range(1000):
         normalize.apply(normalize.AFFINE, obs, shift, scale, out)
     assert np.allclose(out, (obs - shift) / scale, rtol=1e-15)
-    assert uncounted_array_returns() == []
+
+
+CHILD = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import test_kernel_reference_counts as check
+check.run_every_dense_part_on_both_engines()
+print(json.dumps(check.uncounted_array_returns()))
+"""
+
+
+def test_parts_returning_arrays_are_never_compiled_as_uncounted_calls(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    done = subprocess.run([sys.executable, "-c", CHILD, os.path.dirname(__file__)], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == []
