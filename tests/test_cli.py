@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from tdlab.cli import app
 
 from conftest import tiny_linear_study
+from run_figures import assert_figures_agree
 
 runner = CliRunner()
 
@@ -40,6 +41,7 @@ def test_run_writes_a_complete_run_folder_and_plot_redraws_it(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "final performance" in result.stdout and str(out / "plots") in result.stdout
     assert "episodes" in result.stderr and "agent-steps/s" in result.stderr  # the progress bar
+    assert_figures_agree(result.stderr + result.stdout, out)  # its figures are the summary's and run.json's
     for name in ["config.yaml", "episodes.parquet", "summary.csv", "agents.csv", "learned.npz", "run.json",
                  "plots/learning_curves.png", "plots/final_returns.png"]:
         assert (out / name).is_file(), name

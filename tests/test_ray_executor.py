@@ -23,6 +23,7 @@ from tdlab.experiment.study import read_study
 from tdlab.results import rundir
 
 from conftest import tiny_linear_study
+from run_figures import assert_figures_agree
 from run_folders import assert_same_run_folder
 
 
@@ -190,6 +191,11 @@ def test_the_command_line_runs_on_ray_with_the_local_folder(ray_instance, local_
     assert result.exit_code == 0, result.output
     assert "on Ray" in result.output and "4/4 shards, 6/6 agents done" in result.output
     assert_same_run_folder(local_folders["linear"], out)
+    # The bar's last figures, the summary line and run.json: one throughput, over one definition of seconds
+    # (from the first shard simulating: Ray's start-up and the first compile are not simulation).
+    run = assert_figures_agree(result.output, out)
+    assert run["agent_steps_this_run"] == run["agent_steps"] == sum(s["agent_steps"] for s in run["executor"]["shards"])
+    assert 0 < run["executor"]["startup_seconds"] < run["seconds"]
 
 
 def test_python_path_agents_run_on_ray_with_the_local_results(ray_instance, tmp_path):

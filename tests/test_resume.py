@@ -23,6 +23,7 @@ from tdlab.experiment.study import read_study
 from tdlab.results import rundir
 
 from conftest import tiny_linear_study
+from run_figures import assert_figures_agree
 from run_folders import assert_same_run_folder, interrupt_after
 
 runner = CliRunner()
@@ -202,3 +203,4 @@ def test_ctrl_c_on_the_command_line_keeps_the_work_and_resume_finishes_it(tmp_pa
     line = " ".join(resumed.stdout.split())
     assert (f"{run['agent_steps_this_run']:,} agent-steps in {run['simulation_seconds']:.1f} s of simulation "
             f"({run['agent_steps_per_second']:,.0f} per second) (of {run['agent_steps']:,} in all") in line, line
+    assert_figures_agree(resumed.stderr + resumed.stdout, out)  # the bar's last figures are the same

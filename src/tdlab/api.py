@@ -23,6 +23,7 @@ import numpy as np
 
 from tdlab.engine import Engine, build_agents, configuration_spaces
 from tdlab.engine.agents import Agent
+from tdlab.executors.clock import SimulationClock
 from tdlab.executors.options import CHECKPOINT_EVERY, MAX_RETRIES, ExecutorOptions
 from tdlab.executors.running import Status, run_population
 from tdlab.experiment.budget import Budget, estimate
@@ -82,7 +83,7 @@ def prepare(study: str | Path | dict | Study | ResolvedStudy, *, engine: Engine 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
             executor: ExecutorOptions | None = None, out: str | Path | None = None, resume: bool = False,
-            status: Status | None = None) -> Results:
+            status: Status | None = None, clock: SimulationClock | None = None) -> Results:
     """Run a prepared study and gather its :class:`Results`.
 
     ``executor`` says where the agents run (default: this process, see
@@ -92,25 +93,31 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
     The whole finished simulation is kept before anything else is done with it,
     so a failure while gathering the results raises
     :class:`~tdlab.errors.WorkKept` and a resume gathers them without simulating.
+    ``clock`` (made by the caller to show the seconds while the run goes, as the
+    command line's progress bar does) is started here; its final reading is
+    ``run.json``'s ``simulation_seconds`` (see :mod:`tdlab.executors.clock`).
     """
     start = time.perf_counter()
-    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume)
+    clock = clock if clock is not None else SimulationClock()
+    clock.start(start)
+    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume, clock)
     from tdlab.stopping import pause_for_test
 
     pause_for_test("simulation-end")  # TEST ONLY (tests/test_kill_resume.py): a no-op unless asked for
     try:
-        return _gather(prepared, outcome, start)
+        return _gather(prepared, outcome, start, clock)
     except Exception as exc:  # noqa: BLE001 - the simulation is over: whatever fails now, its work is kept
         if out is None:
             raise
         raise work_kept(out, "gathering the results", exc) from exc
 
 
-def _gather(prepared: Prepared, outcome, start: float) -> Results:
+def _gather(prepared: Prepared, outcome, start: float, clock: SimulationClock) -> Results:
     """The :class:`Results` of a finished population (its tables, learned arrays and ``run.json``)."""
     log = outcome.log
-    seconds = time.perf_counter() - start
-    simulation_seconds = max(seconds - log.compile_seconds, 0.0)
+    now = time.perf_counter()
+    seconds = now - start
+    simulation_seconds = clock.seconds(now)  # the progress bar's clock: less compile (and Ray's start-up)
     agents = agents_table(prepared.agents, prepared.configurations, log)
     # The episode rows stay in the log's spill until written (Results.save) or asked for (Results.episodes).
     episodes = EpisodeRows(prepared.agents, prepared.configurations, log)

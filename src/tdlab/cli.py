@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from contextlib import ExitStack
 from pathlib import Path
 from typing import List, Optional
@@ -25,7 +24,7 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from tdlab.errors import RunFailed, UserError
@@ -187,10 +186,12 @@ def run(
                   f"{prepared.study.seeds} seeds = {n_agents} agents ({', '.join(sorted(set('compiled' if c else 'python' for c in prepared.compiled)))} engine"
                   f"{', on Ray' if options.kind == 'ray' else ''})"
                   + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
-    started_simulation = [time.perf_counter()]
+    from tdlab.executors.clock import SimulationClock
+
+    clock = SimulationClock()  # run.json's simulation seconds: the bar shows the same clock's reading
     steps = [0]
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("episodes"), TimeElapsedColumn(), TextColumn("{task.fields[rate]}")]
+               TextColumn("episodes"), TextColumn("{task.fields[seconds]}"), TextColumn("{task.fields[rate]}")]
     from tdlab.api import write_run_folder
     from tdlab.errors import FiguresFailed, WorkKept
     from tdlab.stopping import Terminated, sigterm_interrupts
@@ -201,22 +202,27 @@ def run(
     signals.enter_context(sigterm_interrupts())  # SIGTERM unwinds like Ctrl-C until the folder is written
     try:
         with Progress(*columns, console=console, transient=False) as bar:
-            task = bar.add_task("training", total=prepared.total_episodes, rate="")
+            task = bar.add_task("training", total=prepared.total_episodes, seconds="", rate="")
+
+            def show_figures(seconds: float, rate: float, advance: int = 0) -> None:
+                """The bar's figures, as the summary line words them: this run's steps over simulation seconds."""
+                bar.update(task, advance=advance, seconds=f"{seconds:.1f} s of simulation",
+                           rate=f"{rate:,.0f} agent-steps/s")
 
             def progress(done: int, new_steps: int) -> None:
-                if done == 0 and new_steps == 0:  # compiled: the throughput counts from here
-                    started_simulation[0] = time.perf_counter()
-                    return
+                # Steps this process simulates (a resume's restored episodes come with none), over
+                # the clock that leaves out compiling (and Ray's start-up): run.json's two figures.
                 steps[0] += new_steps
-                elapsed = max(time.perf_counter() - started_simulation[0], 1e-9)
-                bar.update(task, advance=done, rate=f"{steps[0] / elapsed:,.0f} agent-steps/s")
+                seconds = clock.seconds()
+                show_figures(seconds, steps[0] / seconds if seconds > 0 else 0.0, advance=done)
 
             def status(text: str) -> None:
                 bar.update(task, description=f"training ({text})")
 
-            results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status)
-            # The bar's last word is the summary's figure (the same steps over the same seconds, from run.json).
-            bar.update(task, rate=f"{results.run.get('agent_steps_per_second') or 0:,.0f} agent-steps/s")
+            results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status,
+                              clock=clock)
+            # The bar's last word is the summary's figures (the same steps over the same seconds, from run.json).
+            show_figures(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
         phase[0] = "writing"
         with console.status("writing the run folder") as writing:
             def drawing() -> None:  # the data files are in place

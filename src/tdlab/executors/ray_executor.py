@@ -24,6 +24,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 
@@ -33,6 +34,7 @@ from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.population import episodes_of
 from tdlab.errors import RunFailed, UserError
+from tdlab.executors.clock import SimulationClock
 from tdlab.executors.ray_address import check_reachable
 from tdlab.executors.shard_task import ShardInput, ShardOutput, run_shard
 from tdlab.executors.shards import Shard, plan_shards
@@ -154,11 +156,21 @@ def _failure_cause(ray, exc: BaseException, max_retries: int) -> str:
 
 
 def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_episode: np.ndarray, options,
-            progress: Progress | None = None, status=None, kept=None) -> dict[str, Any]:
-    """Run the agents left to run as Ray tasks; fill ``log`` and the agents; return the provenance."""
+            progress: Progress | None = None, status=None, kept=None,
+            clock: SimulationClock | None = None) -> dict[str, Any]:
+    """Run the agents left to run as Ray tasks; fill ``log`` and the agents; return the provenance.
+
+    ``clock`` is held from here until the first shard simulates (Ray's start,
+    the scheduling and the workers' first compile are not simulation): the
+    driver learns it from the shard's first report to the progress board, or,
+    if the shard finished before the board was read, from its result (its
+    arrival less its own simulation seconds).  ``progress(0, 0)`` says so.
+    """
     import tdlab
     from tdlab.executors.resume import KeptWork, source_fingerprint
 
+    clock = clock if clock is not None else SimulationClock()
+    clock.hold()
     source = source_fingerprint()
     with ray_session(options.address) as ray:
         total_cpus, node_cpus = cluster_cpus(ray)
@@ -171,6 +183,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
             "shards": [], "nodes": [],
         }
         if not plan:
+            clock.release()
             return provenance
         task = ray.remote(run_shard).options(num_cpus=cpus, max_retries=options.max_retries, retry_exceptions=False)
         board = ray.remote(progress_board_class()).options(num_cpus=0).remote()
@@ -182,6 +195,14 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
                                  next_episode[rows].copy(), tdlab.__version__, source, driver_path())
             pending[task.remote(payload, board)] = shard
         shown: dict[int, tuple[int, int]] = {}
+
+        def simulating(at: float | None = None) -> None:
+            """A shard simulates (since ``at``, default now): the clock counts from the first one."""
+            if clock.held:
+                clock.release(at)
+                provenance["startup_seconds"] = round(clock.held_seconds(), 3)
+                if progress is not None:
+                    progress(0, 0)
 
         def show(number: int, episodes: int, steps: int) -> None:
             old_episodes, old_steps = shown.get(number, (0, 0))
@@ -206,7 +227,10 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
                 if ray.wait([reading], timeout=0)[0]:
                     try:
                         done = {f.number for f in finished}
-                        for number, (episodes, steps) in ray.get(reading).items():
+                        board_says = ray.get(reading)
+                        if board_says:
+                            simulating()  # a shard reports once its kernels are compiled or loaded
+                        for number, (episodes, steps) in board_says.items():
                             if number not in done:
                                 show(number, episodes, steps)
                     except ray.exceptions.RayError:
@@ -222,6 +246,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
                         if status is not None:
                             status(progress_line())
                         continue
+                    simulating(time.perf_counter() - max(output.seconds - output.compile_seconds, 0.0))
                     output.state.restore(agents, log, next_episode)
                     if kept is not None:
                         kept.keep(KeptWork.shard_piece_name(output.state), output.state)

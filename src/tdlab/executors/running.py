@@ -11,6 +11,7 @@ import numpy as np
 
 from tdlab.engine.agents import EpisodeLog
 from tdlab.engine.compiled_runner import Progress
+from tdlab.executors.clock import SimulationClock
 from tdlab.executors.options import ExecutorOptions
 
 #: Status line callback (``"3/8 shards done"``).
@@ -28,8 +29,13 @@ class Outcome:
 
 def run_population(prepared, options: ExecutorOptions, progress: Progress | None = None,
                    status: Status | None = None, out_dir: str | Path | None = None, resume: bool = False,
-                   ) -> Outcome:
-    """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it."""
+                   clock: SimulationClock | None = None) -> Outcome:
+    """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it.
+
+    ``clock`` (started by the caller) is told what not to count as simulation
+    (see :mod:`tdlab.executors.clock`): this process's compile seconds, and on
+    Ray the seconds before the first shard simulates.
+    """
     from tdlab.executors.resume import KeptWork, run_identity
     from tdlab.results.rundir import remove_owned
 
@@ -48,6 +54,8 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
         keep_folder = kept.records_folder
     # The records stream into part files of a temporary folder; a checkpoint moves them beside the kept work.
     log = EpisodeLog.for_agents(agents, compiled, keep_folder)
+    if clock is not None:
+        clock.not_counting(lambda: log.compile_seconds)
     if out_dir is not None:
         if resume and (kept.exists() or kept.pieces()):  # pieces without a manifest: damaged, refused by check
             kept.check()
@@ -68,7 +76,7 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
     elif options.kind == "ray":
         from tdlab.executors.ray_executor import run_ray
 
-        provenance = run_ray(agents, compiled, log, next_episode, options, progress, status, kept)
+        provenance = run_ray(agents, compiled, log, next_episode, options, progress, status, kept, clock)
     else:
         from tdlab.executors.local import run_local
 

@@ -63,7 +63,8 @@ class ShardOutput:
     state: PopulationState
     episodes: int  # agent-episodes this task ran
     steps: int  # agent-steps this task ran
-    seconds: float
+    seconds: float  # the task's seconds in the engine, compile included
+    compile_seconds: float = 0.0  # of which compiling or loading its kernels
     node: dict[str, Any] = field(default_factory=dict)
 
 
@@ -140,13 +141,14 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
         if folder and folder not in sys.path and os.path.isdir(folder):
             sys.path.append(folder)
     done = [0, 0]
-    last_report = [time.monotonic()]
+    last_report: list[float | None] = [None]
 
     def progress(episodes: int, steps: int) -> None:
         done[0] += episodes
         done[1] += steps
-        # At most every REPORT_SECONDS: each report is a message through Ray (the end result carries the totals).
-        if board is not None and time.monotonic() - last_report[0] >= REPORT_SECONDS:
+        # The first report at once (the kernels are ready: the driver's clock counts from the first shard's),
+        # then at most every REPORT_SECONDS: each report is a message through Ray (the end result carries the totals).
+        if board is not None and (last_report[0] is None or time.monotonic() - last_report[0] >= REPORT_SECONDS):
             board.report.remote(shard.number, done[0], done[1])
             last_report[0] = time.monotonic()
 
@@ -157,4 +159,5 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
     # The shard's records go back inline (its rows: bounded by its agents), then its spill is removed.
     state = PopulationState.capture(shard.agents, shard.log, next_episode)
     shard.log.spill.discard()
-    return ShardOutput(shard.number, state, done[0], done[1], seconds, node)
+    return ShardOutput(shard.number, state, done[0], done[1], seconds, compile_seconds=shard.log.compile_seconds,
+                       node=node)
