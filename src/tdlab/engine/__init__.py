@@ -16,10 +16,16 @@ Engine = Literal["auto", "compiled", "python"]
 ENGINES = ("auto", "compiled", "python")
 
 #: Names defined in :mod:`tdlab.engine.build`, loaded on first use.
-_BUILD = ("Spaces", "build_agents", "configuration_spaces", "simulate", "uses_compiled")
+_BUILD = ("build_agents", "configuration_spaces", "simulate")
+#: Names defined in :mod:`tdlab.engine.spaces` (light: no numpy, numba or Gymnasium), loaded on first use.
+_SPACES = ("Spaces", "uses_compiled")
 
 
 def __getattr__(name: str):
+    if name in _SPACES:
+        from tdlab.engine import spaces
+
+        return getattr(spaces, name)
     if name in _BUILD:
         from tdlab.engine import build
 

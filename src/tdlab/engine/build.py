@@ -9,8 +9,6 @@ returns the agents (with their learned state) and an :class:`EpisodeLog`.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import gymnasium as gym
 import numpy as np
 
@@ -19,10 +17,11 @@ from tdlab.engine.agents import Agent, EpisodeLog, make_agent
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.population import run_agents
 from tdlab.engine.python_runner import make_env
+from tdlab.engine.spaces import Spaces, check_features, kernel_spaces, uses_compiled  # noqa: F401  (light)
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.envs.user_modules import import_env_modules
 from tdlab.errors import UserError
-from tdlab.experiment.config import BinsFeatures, DiscreteFeatures
+from tdlab.experiment.precheck import require_registered
 from tdlab.features.discrete import discrete_index
 from tdlab.experiment.study import Configuration
 
@@ -32,8 +31,7 @@ def _spaces(study) -> tuple[int, int, int | None]:
     """(observation dimension, number of actions, number of discrete observations or None)."""
     env_id = study.env.id
     import_env_modules(study.env)
-    if env_id not in gym.envs.registry:
-        raise UserError(f"env.id: unknown environment {env_id!r} (not registered with Gymnasium)")
+    require_registered(env_id)
     try:
         env = make_env(study)
     except Exception as exc:  # gymnasium raises many types for bad ids and arguments
@@ -54,47 +52,6 @@ def _spaces(study) -> tuple[int, int, int | None]:
                     "(features discrete: one table index)")
 
 
-def _check_features(study, obs_dim: int, n_discrete: int | None) -> None:
-    features = study.features
-    if n_discrete is not None and not isinstance(features, DiscreteFeatures):
-        raise UserError(f"features.kind: {study.env.id} has Discrete observations; use features.kind: discrete "
-                        f"with learner.kind: tabular (got {features.kind!r})")
-    if n_discrete is None and isinstance(features, DiscreteFeatures):
-        raise UserError(f"features.kind: {study.env.id} has Box observations, which are no table index; "
-                        "give features (kind: bins with bins, low and high; or random_units with learner.kind: "
-                        "linear); 'discrete', also the default of a tabular learner without features, is for "
-                        "Discrete observations")
-    if isinstance(features, BinsFeatures) and len(features.bins) != obs_dim:
-        raise UserError(f"features.bins: {study.env.id} observations have {obs_dim} dimensions, "
-                        f"got bins for {len(features.bins)}")
-    heatmap = study.plots.value_heatmap
-    for name, dim in (("x", heatmap.x), ("y", heatmap.y)):
-        if dim is not None and dim >= obs_dim:
-            raise UserError(f"plots.value_heatmap.{name}: {study.env.id} observations have dimensions "
-                            f"0 … {obs_dim - 1} (got {dim})")
-    if heatmap.y is not None and heatmap.x == heatmap.y:
-        raise UserError(f"plots.value_heatmap: x and y must be two different dimensions (both are {heatmap.x})")
-
-
-def uses_compiled(study, engine: Engine) -> bool:
-    """Whether a configuration runs on the compiled engine (refusing an impossible request)."""
-    available = study.env.id in COMPILED_ENVS
-    if engine == "compiled" and not available:
-        raise UserError(f"--engine compiled: {study.env.id} has no compiled kernel; use --engine python or auto")
-    return available and engine != "python"
-
-
-class Spaces(NamedTuple):
-    """What a configuration's environment is, known before any agent is built."""
-
-    on_kernel: bool  # runs on the compiled engine
-    obs_dim: int
-    n_actions: int
-    n_discrete: int | None  # size of a Discrete observation space, else None
-    max_steps: int  # the step cap of an episode (the study's, else the environment's own)
-    n_stats: int  # per-episode statistics the environment records
-
-
 def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
     """The spaces and step cap of a configuration's environment, refusing what cannot run.
 
@@ -109,16 +66,14 @@ def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
     spec = COMPILED_ENVS.get(study.env.id)
     if on_kernel:
         spec.params(study.env.id, study.env_kwargs())  # refuse unknown keyword arguments now
-        n_discrete = spec.n_discrete(study.env.kwargs) if spec.n_discrete else None
-        obs_dim, n_actions = spec.observation_dim(study.env.kwargs), spec.action_count(study.env.kwargs)
-        cap = study.env.max_episode_steps or spec.default_max_episode_steps
+        _, obs_dim, n_actions, n_discrete, cap, _ = kernel_spaces(study, spec)
     else:
         obs_dim, n_actions, n_discrete = _spaces(study)
         cap = study.env.max_episode_steps or gym.spec(study.env.id).max_episode_steps
     if cap is None:
         raise UserError(f"env.max_episode_steps: {study.env.id} has no step cap of its own; set one, so that "
                         "every episode ends even if the agent never reaches a terminal state")
-    _check_features(study, obs_dim, n_discrete)
+    check_features(study, obs_dim, n_discrete)
     return Spaces(on_kernel, obs_dim, n_actions, n_discrete, int(cap), len(spec.stats) if spec else 0)
 
 

@@ -30,13 +30,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from tdlab.engine.spill_sizes import BUFFER_ROWS, SLICE_ROWS  # noqa: F401  (the sizes, light for the estimate)
+
 #: Columns of a spill, before the environment's statistics (float64, one per name).
 BASE_FIELDS = [("row", pa.int64()), ("e", pa.int64()), ("return", pa.float64()),
                ("discounted_return", pa.float64()), ("length", pa.int64()), ("epsilon", pa.float64())]
-#: Rows of a slice: the most ``episodes.parquet`` holds in memory while it is written.
-SLICE_ROWS = 1 << 18
-#: Rows buffered before they are written as row groups.
-BUFFER_ROWS = 1 << 17
 
 
 def spill_schema(stat_names: list[str]) -> pa.Schema:

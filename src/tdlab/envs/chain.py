@@ -22,6 +22,8 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
+from tdlab.envs.shapes import chain_states as n_states_of  # noqa: F401  (light: the estimate reads it)
+
 STATE_DIM = 1
 OBS_DIM = 1
 N_ACTIONS = 2
@@ -49,11 +51,6 @@ def make_params(n_states: int = 10, goal_reward: float = 1.0, step_reward: float
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise UserError(f"env.{name}: needs a finite number (got {excerpt(value)})")
     return np.array([float(n_states), float(goal_reward), float(step_reward)])
-
-
-def n_states_of(kwargs: dict) -> int:
-    """Number of observations (table rows) of a chain made with ``kwargs``."""
-    return int(kwargs.get("n_states", 10))
 
 
 @njit(cache=True)

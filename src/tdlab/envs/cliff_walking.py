@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit
 
 from tdlab.engine.random import counter_uniform, draw_key
+from tdlab.envs.shapes import cliff_walking_states as n_states_of  # noqa: F401  (light: the estimate reads it)
 
 N_ROWS = 4
 N_COLS = 12
@@ -78,11 +79,6 @@ def make_params(is_slippery: bool = False) -> np.ndarray:
     if not isinstance(is_slippery, (bool, np.bool_)):
         raise UserError(f"env.is_slippery: needs true or false (got {excerpt(is_slippery)})")
     return np.array([1.0 if is_slippery else 0.0])
-
-
-def n_states_of(kwargs: dict) -> int:
-    """Number of observations (table rows): every cell of the grid, as Gymnasium counts them."""
-    return N_CELLS
 
 
 @njit(cache=True)

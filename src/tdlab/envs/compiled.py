@@ -16,17 +16,26 @@ and ``make_params(**kwargs)`` in Python, from Gymnasium's keyword arguments.
 each study's kernel from the module it names (:mod:`tdlab.engine.assemble`),
 so adding an environment means one module and one entry here.  An id not
 listed here runs on the python path through Gymnasium itself.
+
+This table is light (the standard library and :mod:`tdlab.envs.shapes`): a
+kernel module, with numpy and numba, is imported when its functions or its
+parameter vector are first asked for, so that the command line can size a
+run, and refuse one that cannot fit, before any of it loads.  Each entry's
+observation length, actions and statistics are the kernel module's own
+``OBS_DIM``, ``N_ACTIONS`` and ``STATS`` (``tests/test_cli_startup.py``
+checks that they agree).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from importlib import import_module
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-import numpy as np
+from tdlab.envs import shapes
 
-from tdlab.envs import cartpole, chain, cliff_walking, maximization_bias, mountain_car, robot
+if TYPE_CHECKING:
+    import numpy as np
 
 CARTPOLE = 0
 CHAIN = 1
@@ -50,7 +59,8 @@ class CompiledEnv:
     n_actions: int
     #: None: the environment has no step cap of its own (a study must set ``env.max_episode_steps``).
     default_max_episode_steps: int | None
-    make_params: Callable[..., np.ndarray]
+    #: The name of the kernel module's function that makes the parameter vector from the keywords.
+    make_params: str
     #: Keyword arguments accepted in ``env:`` (those of the Gymnasium class).
     kwargs: tuple[str, ...]
     #: For a Discrete observation space: its size from the keyword arguments.
@@ -89,7 +99,7 @@ class CompiledEnv:
                 accepted = ", ".join(self.kwargs) or "none"
                 raise UserError(f"env.{key}: {env_id} takes no keyword '{key}' (accepted: {accepted})")
         try:
-            return self.make_params(**kwargs)
+            return getattr(self.functions, self.make_params)(**kwargs)
         except (TypeError, ValueError, OverflowError) as exc:  # a value of the wrong type that a check missed
             if isinstance(exc, UserError):
                 raise
@@ -102,51 +112,51 @@ class CompiledEnv:
 _CARTPOLE = dict(
     kind=CARTPOLE,
     module="tdlab.envs.cartpole",
-    obs_dim=cartpole.OBS_DIM,
-    n_actions=cartpole.N_ACTIONS,
-    make_params=cartpole.make_params,
+    obs_dim=4,
+    n_actions=2,
+    make_params="make_params",
     kwargs=("sutton_barto_reward",),
 )
+_MOUNTAIN_CAR = dict(kind=MOUNTAIN_CAR, module="tdlab.envs.mountain_car", obs_dim=2, n_actions=3,
+                     stats=("success", "max_position"))
 
 COMPILED_ENVS: dict[str, CompiledEnv] = {
     "CartPole-v0": CompiledEnv(default_max_episode_steps=200, **_CARTPOLE),
     "CartPole-v1": CompiledEnv(default_max_episode_steps=500, **_CARTPOLE),
     "tdlab/Chain-v0": CompiledEnv(
-        kind=CHAIN, module="tdlab.envs.chain", obs_dim=chain.OBS_DIM, n_actions=chain.N_ACTIONS, default_max_episode_steps=100,
-        make_params=chain.make_params, kwargs=("n_states", "goal_reward", "step_reward"),
-        n_discrete=chain.n_states_of, stats=chain.STATS,
+        kind=CHAIN, module="tdlab.envs.chain", obs_dim=1, n_actions=2, default_max_episode_steps=100,
+        make_params="make_params", kwargs=("n_states", "goal_reward", "step_reward"),
+        n_discrete=shapes.chain_states, stats=("success",),
     ),
     "MountainCar-v0": CompiledEnv(
-        kind=MOUNTAIN_CAR, module="tdlab.envs.mountain_car", obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
-        default_max_episode_steps=200, make_params=mountain_car.make_v0_params,
-        kwargs=("goal_velocity", "reward", "potential_scale", "potential_gamma", "terminate_at_goal"), stats=mountain_car.STATS,
+        default_max_episode_steps=200, make_params="make_v0_params",
+        kwargs=("goal_velocity", "reward", "potential_scale", "potential_gamma", "terminate_at_goal"), **_MOUNTAIN_CAR,
     ),
     "tdlab/MountainCarHills-v0": CompiledEnv(
-        kind=MOUNTAIN_CAR, module="tdlab.envs.mountain_car", obs_dim=mountain_car.OBS_DIM, n_actions=mountain_car.N_ACTIONS,
-        default_max_episode_steps=500, make_params=mountain_car.make_hills_params,
+        default_max_episode_steps=500, make_params="make_hills_params",
         kwargs=("terrain", "min_position", "max_position", "max_speed", "goal_position", "goal_velocity", "reward",
                 "potential_scale", "potential_gamma", "terminate_at_goal"),
-        stats=mountain_car.STATS,
+        **_MOUNTAIN_CAR,
     ),
     "tdlab/CollisionAvoidance-v0": CompiledEnv(
-        kind=ROBOT, module="tdlab.envs.robot", obs_dim=len(robot.THESIS_RAYS) + 2, n_actions=robot.N_ACTIONS, default_max_episode_steps=1000,
-        make_params=robot.make_params,
+        kind=ROBOT, module="tdlab.envs.robot", obs_dim=shapes.robot_obs_dim({}), n_actions=3, default_max_episode_steps=1000,
+        make_params="make_params",
         kwargs=("map", "rays", "ray_range", "ray_step", "speed", "turn", "reward_move", "reward_target",
                 "reward_wall", "start_region"),
-        stats=robot.STATS, obs_dim_of=robot.obs_dim_of, step_cost_of=robot.samples_per_step,
+        stats=("success",), obs_dim_of=shapes.robot_obs_dim, step_cost_of=shapes.robot_samples_per_step,
     ),
     "CliffWalking-v1": CompiledEnv(
-        kind=CLIFF_WALKING, module="tdlab.envs.cliff_walking", obs_dim=cliff_walking.OBS_DIM, n_actions=cliff_walking.N_ACTIONS,
+        kind=CLIFF_WALKING, module="tdlab.envs.cliff_walking", obs_dim=1, n_actions=4,
         default_max_episode_steps=None,  # Gymnasium registers no cap
-        make_params=cliff_walking.make_params, kwargs=("is_slippery",),
-        n_discrete=cliff_walking.n_states_of, stats=cliff_walking.STATS,
+        make_params="make_params", kwargs=("is_slippery",),
+        n_discrete=shapes.cliff_walking_states, stats=(),
     ),
     "tdlab/MaximizationBias-v0": CompiledEnv(
         # n_actions: the least there is; action_count() gives max(2, n_actions_b) from the keywords.
-        kind=MAXIMIZATION_BIAS, module="tdlab.envs.maximization_bias", obs_dim=maximization_bias.OBS_DIM, n_actions=2, default_max_episode_steps=100,
-        make_params=maximization_bias.make_params, kwargs=("n_actions_b", "b_mean", "b_std"),
-        n_discrete=maximization_bias.n_states_of, stats=maximization_bias.STATS,
-        n_actions_of=maximization_bias.n_actions_of,
+        kind=MAXIMIZATION_BIAS, module="tdlab.envs.maximization_bias", obs_dim=1, n_actions=2, default_max_episode_steps=100,
+        make_params="make_params", kwargs=("n_actions_b", "b_mean", "b_std"),
+        n_discrete=shapes.maximization_bias_states, stats=("left_from_a",),
+        n_actions_of=shapes.maximization_bias_actions,
     ),
 }
 

@@ -64,6 +64,8 @@ import numpy as np
 from numba import njit
 
 from tdlab.engine.random import normal
+from tdlab.envs.shapes import maximization_bias_actions as n_actions_of  # noqa: F401  (light: the estimate reads them)
+from tdlab.envs.shapes import maximization_bias_states as n_states_of  # noqa: F401
 
 STATE_DIM = 3
 OBS_DIM = 1
@@ -103,16 +105,6 @@ def make_params(n_actions_b: int = 10, b_mean: float = -0.1, b_std: float = 1.0)
     if b_std < 0:
         raise UserError(f"env.b_std: needs a number ≥ 0 (got {excerpt(b_std)})")
     return np.array([float(_n_actions(n_actions_b)), float(b_mean), float(b_std)])
-
-
-def n_actions_of(kwargs: dict) -> int:
-    """Actions of every state of the environment made with ``kwargs``: ``max(2, n_actions_b)``."""
-    return _n_actions(kwargs.get("n_actions_b", 10))
-
-
-def n_states_of(kwargs: dict) -> int:
-    """Number of observations (table rows): A, B and the terminal state."""
-    return N_OBSERVATIONS
 
 
 @njit(cache=True)

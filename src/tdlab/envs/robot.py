@@ -38,6 +38,9 @@ from numba import njit
 from tdlab.engine.random import uniform
 from tdlab.envs.arena import Arena, load_arena
 from tdlab.envs.rendered_env import RenderedEnv
+from tdlab.envs.shapes import THESIS_RAYS  # noqa: F401  (light: the study schema reads it)
+from tdlab.envs.shapes import robot_obs_dim as obs_dim_of  # noqa: F401  (light: the estimate reads them)
+from tdlab.envs.shapes import robot_samples_per_step as samples_per_step  # noqa: F401
 
 STATE_DIM = 3  # x, y, heading (degrees)
 N_ACTIONS = 3
@@ -47,7 +50,6 @@ MAX_WALLS = 32
 #: Most samples along one ray (``ray_range / ray_step``): every step marches every ray, so a tiny
 #: ``ray_step`` makes one step take hours (``1e-9`` over 300 px: 3·10¹¹ samples per ray).
 MAX_RAY_SAMPLES = 100_000
-THESIS_RAYS = (-60.0, 0.0, 60.0)
 STATS = ("success",)
 
 (P_N_RAYS, P_RANGE, P_STEP, P_SPEED, P_TURN, P_CAR_W, P_CAR_H, P_START_X, P_START_Y, P_START_H,
@@ -139,18 +141,6 @@ def _check_free_share(params: np.ndarray) -> None:
     if free < MIN_FREE_SHARE:
         raise UserError(f"env.start_region: the car fits (clear of walls and outside the target) in {free:.1%} of "
                         f"the region; it needs at least {MIN_FREE_SHARE:.0%}")
-
-
-def samples_per_step(kwargs: dict) -> int:
-    """Ray samples of one step (rays × ``ray_range / ray_step``), for the run's work estimate."""
-    rays = kwargs.get("rays", THESIS_RAYS)
-    ray_range, ray_step = float(kwargs.get("ray_range", 300.0)), float(kwargs.get("ray_step", 4.0))
-    return len(rays) * int(ray_range / ray_step + 1e-9)
-
-
-def obs_dim_of(kwargs: dict) -> int:
-    """Observation length: one value per ray, then distance and angle."""
-    return len(kwargs.get("rays", THESIS_RAYS)) + 2
 
 
 @njit(cache=True)

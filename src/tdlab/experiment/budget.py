@@ -356,7 +356,7 @@ def estimate(configurations: Sequence, spaces: Sequence) -> Budget:
 
 def streamed_records(rows: int, per_row: int) -> int:
     """Memory of the records beyond the engine's arrays: the spill's buffer and one slice being written."""
-    from tdlab.engine.spill import BUFFER_ROWS, SLICE_ROWS
+    from tdlab.engine.spill_sizes import BUFFER_ROWS, SLICE_ROWS
 
     return min(rows, BUFFER_ROWS) * per_row + TABLE_COPIES * min(rows, SLICE_ROWS) * per_row
 

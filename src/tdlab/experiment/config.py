@@ -584,7 +584,7 @@ class Study(Strict):
             return data
         features, env = data.get("features"), data.get("env")
         if isinstance(features, dict) and features.get("kind") == "bins" and features.get("preset") == "thesis":
-            from tdlab.envs.robot import THESIS_RAYS
+            from tdlab.envs.shapes import THESIS_RAYS
             from tdlab.features.bins import thesis_grid
 
             env = env if isinstance(env, dict) else {}
