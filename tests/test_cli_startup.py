@@ -61,6 +61,7 @@ def refused_inputs(tmp_path: Path) -> dict[str, list[str]]:
     (tmp_path / "unknown-key.yaml").write_text(yaml.safe_dump(tiny_linear_study(learner={"kind": "linear",
                                                                                          "alhpa": 0.1})))
     (tmp_path / "not-yaml.yaml").write_text("episodes: [1, 2\n")
+    (tmp_path / "unknown-env.yaml").write_text(yaml.safe_dump(tiny_linear_study(env={"id": "NoSuchEnv-v0"})))
     good = tmp_path / "good.yaml"
     good.write_text(yaml.safe_dump(tiny_linear_study()))
     return {
@@ -76,6 +77,13 @@ def refused_inputs(tmp_path: Path) -> dict[str, list[str]]:
         "bad --executor": ["run", str(good), "--executor", "cloud"],
         "--shards without ray": ["run", str(good), "--shards", "2"],
         "plot of no run folder": ["plot", str(tmp_path)],
+        # Sized from the table of compiled environments, without their kernels:
+        "too much memory (seeds)": ["run", "cartpole-exploration", "--seeds", "100000000"],
+        "too much memory (a table of 10¹² states)": ["run", "cartpole-exploration", "--seeds", "1", "--set",
+                                                     "features.bins=[1000, 1000, 1000, 1000]"],
+        "too many steps": ["run", str(good), "--set", "env.max_episode_steps=1000000000000000"],
+        "--engine compiled for an id without a kernel": ["run", str(tmp_path / "unknown-env.yaml"), "--engine",
+                                                         "compiled"],
     }
 
 
@@ -85,6 +93,71 @@ def test_a_refused_input_is_answered_before_any_heavy_library_loads(tmp_path):
         assert result["status"] == 2, what
         assert result["heavy"] == [], what
     assert not (tmp_path / "runs").exists()
+
+
+def test_an_unknown_env_id_is_refused_with_gymnasium_alone(tmp_path):
+    """An id that is none of tdlab's compiled environments is looked up in Gymnasium's registry: nothing more."""
+    (tmp_path / "unknown-env.yaml").write_text(yaml.safe_dump(tiny_linear_study(env={"id": "NoSuchEnv-v0"})))
+    result = probe(["run", str(tmp_path / "unknown-env.yaml")], tmp_path)
+    assert result["status"] == 2
+    assert result["heavy"] == ["gymnasium"]
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("study, overrides", [
+    ("cartpole-exploration", {"seeds": 100_000_000}),
+    ("cartpole-exploration", {"seeds": 1, "features.bins": [1000, 1000, 1000, 1000]}),
+    ("tiny", {"env.max_episode_steps": 10**15}),
+    ("tiny", {"env": {"id": "NoSuchEnv-v0"}}),
+    ("tiny", {"env": {"id": "tdlab/Chain-v0", "n_states": 10**13}, "learner.kind": "tabular", "features": None}),
+])
+def test_the_early_refusal_is_the_one_prepare_gives(study, overrides, tmp_path):
+    """The command line refuses before the engine loads with the message of the API's full check."""
+    from typer.testing import CliRunner
+
+    from tdlab.api import prepare
+    from tdlab.cli import app
+    from tdlab.errors import UserError
+    from tdlab.excerpt import shorten_message
+
+    if study == "tiny":
+        raw = tiny_linear_study()
+        for key, value in overrides.items():
+            if value is None:
+                raw.pop(key)
+            elif "." in key:
+                raw[key.split(".")[0]][key.split(".")[1]] = value
+            else:
+                raw[key] = value
+        raw.pop("grid")
+        (tmp_path / "study.yaml").write_text(yaml.safe_dump(raw))
+        study, overrides = str(tmp_path / "study.yaml"), {}
+    with pytest.raises(UserError) as refused:
+        prepare(study, set=overrides)
+    args = ["run", study, "--out", str(tmp_path / "run")]
+    args += [f"--set={key}={json.dumps(value)}" for key, value in overrides.items()]
+    result = CliRunner().invoke(app, args, env={"COLUMNS": "1000"})
+    assert result.exit_code == 2, result.output
+    assert " ".join(result.output.split()) == " ".join(f"error: {shorten_message(str(refused.value))}".split())
+
+
+def test_the_table_of_compiled_environments_says_what_their_kernel_modules_say():
+    """The light table (read before the kernels load) and each kernel module agree on its sizes."""
+    from importlib import import_module
+
+    from tdlab.envs import shapes
+    from tdlab.envs.compiled import COMPILED_ENVS
+
+    for env_id, spec in COMPILED_ENVS.items():
+        module = import_module(spec.module)
+        assert spec.stats == tuple(module.STATS), env_id
+        assert spec.n_actions == getattr(module, "N_ACTIONS", spec.n_actions), env_id
+        if spec.obs_dim_of is None:
+            assert spec.obs_dim == module.OBS_DIM, env_id
+        assert callable(getattr(module, spec.make_params)), env_id
+    assert COMPILED_ENVS["tdlab/CollisionAvoidance-v0"].obs_dim == len(import_module("tdlab.envs.robot").THESIS_RAYS) + 2
+    assert shapes.cliff_walking_states({}) == import_module("tdlab.envs.cliff_walking").N_CELLS
+    assert shapes.maximization_bias_states({}) == import_module("tdlab.envs.maximization_bias").N_OBSERVATIONS
 
 
 def test_importing_tdlab_is_light_and_sets_numba_cache_and_gymnasium_ids_whatever_comes_first(tmp_path):

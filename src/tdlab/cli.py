@@ -165,6 +165,11 @@ def run(
         check_writable(target)
         _hold_until_the_end(ctx, target)  # one writer per folder: refused here if another run writes it
         rundir.check_target(target, force, resume)
+        # An unknown env.id, a run that cannot fit: refused from the table of compiled environments
+        # (and Gymnasium's registry), before the engine loads, as prepare would refuse them.
+        from tdlab.experiment.precheck import refuse_before_the_engine
+
+        refuse_before_the_engine(resolved.configurations, engine)  # type: ignore[arg-type]
         # The work starts: the environments, the estimate and the agents need the engine.
         from tdlab.api import execute, prepare
 
