@@ -65,12 +65,14 @@ def test_a_local_run_resumes_from_its_last_block_to_the_uninterrupted_folder(ref
 
 def test_a_ray_run_keeps_finished_shards_cancels_the_rest_and_resumes(ray_instance, reference, tmp_path):
     out = tmp_path / "run"
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump(tiny_tabular_study(), sort_keys=False))  # the key order of the reference
 
     def interrupt_when_a_shard_is_done(text: str) -> None:
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        execute(prepare(tiny_tabular_study()), executor=ExecutorOptions("ray", shards=3), out=out,
+        execute(prepare(str(study)), executor=ExecutorOptions("ray", shards=3), out=out,
                 status=interrupt_when_a_shard_is_done)
     assert not rundir.is_run_folder(out)
     pieces = [name for name in kept_files(out) if name.startswith("agents-")]
@@ -79,9 +81,13 @@ def test_a_ray_run_keeps_finished_shards_cancels_the_rest_and_resumes(ray_instan
     while time.monotonic() < deadline and shard_workers():
         time.sleep(0.2)
     assert not shard_workers()
-    results = tdlab.run(tiny_tabular_study(), executor="ray", shards=3, out=out, resume=True)
-    assert results.run["executor"]["resumed"]["finished_agents"] >= 1
-    assert len(results.run["executor"]["shards"]) == 3
+    resumed = runner.invoke(app, ["run", str(study), "--out", str(out), "--executor", "ray", "--shards", "3",
+                                  "--resume"], env={"COLUMNS": "300"})
+    assert resumed.exit_code == 0, resumed.output
+    run = assert_figures_agree(resumed.output, out)  # the bar, the summary line, run.json: this resume's figures
+    assert run["executor"]["resumed"]["finished_agents"] >= 1
+    assert 0 < run["agent_steps_this_run"] < run["agent_steps"]
+    assert len(run["executor"]["shards"]) == 3
     assert_same_run_folder(reference / "tabular", out)
 
 
