@@ -5,8 +5,10 @@ times; its CPU time (user + system, from ``os.wait4``) is the best of the
 repeats, the steadier figure on a shared machine.  In the same run, two plain
 references: an empty interpreter (``python -c pass``) and one that only
 imports the CLI's own libraries (typer, rich, pydantic, PyYAML), which is the
-floor any typer command with a pydantic schema pays.  The goal (issue 21):
-every command here at most 0.4 CPU-seconds.
+floor any typer command with a pydantic schema pays, and ``import gymnasium``,
+what a refused ``env.id`` that is none of tdlab's compiled environments needs
+(a lookup in Gymnasium's registry).  The goal (issue 21): every command here at
+most 0.4 CPU-seconds.
 
 Usage (from the repository root)::
 
@@ -40,6 +42,10 @@ def main(argv=None) -> None:
     folder = tempfile.mkdtemp(prefix="tdlab-bench-cli-")
     bad = Path(folder) / "bad.yaml"
     bad.write_text("name: bad\nepisodes: true\n")
+    unknown_env = Path(folder) / "unknown-env.yaml"
+    unknown_env.write_text("name: unknown-env\nenv: {id: NoSuchEnv-v0, max_episode_steps: 50}\n"
+                           "learner: {kind: tabular, alpha: 0.1, gamma: 0.9}\nepisodes: 10\n"
+                           "features: {kind: bins, bins: [4], low: [0], high: [1]}\n")
     python = [sys.executable]
     cli = python + ["-m", "tdlab.cli"]
     commands = {
@@ -52,13 +58,18 @@ def main(argv=None) -> None:
         "tdlab run PRESET --set learner.alpha=x (refused)": cli + ["run", "mountaincar", "--set", "learner.alpha=x"],
         "tdlab run PRESET --out . (refused)": cli + ["run", "mountaincar", "--out", "."],
         "tdlab plot NOT-A-RUN (refused)": cli + ["plot", folder],
+        "tdlab run UNKNOWN-ENV.yaml (refused: env.id)": cli + ["run", str(unknown_env)],
+        "tdlab run PRESET --seeds 10^8 (refused: memory)": cli + ["run", "cartpole-exploration", "--seeds", "100000000"],
+        "tdlab run PRESET --set features.bins=… (refused: memory)": cli + [
+            "run", "cartpole-exploration", "--seeds", "1", "--set", "features.bins=[1000, 1000, 1000, 1000]"],
+        "import gymnasium (reference)": python + ["-c", "import gymnasium"],
     }
     print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}; "
           f"best of {args.repeat} runs")
-    print(f"{'command':<52} {'CPU s':>7}")
+    print(f"{'command':<58} {'CPU s':>7}")
     for name, command in commands.items():
         best = min(cpu_seconds(command, folder) for _ in range(args.repeat))
-        print(f"{name:<52} {best:7.3f}")
+        print(f"{name:<58} {best:7.3f}")
 
 
 if __name__ == "__main__":
