@@ -28,3 +28,23 @@ def test_a_held_start_is_not_simulation_and_only_the_first_release_counts():
 
 def test_a_clock_never_started_reads_zero():
     assert SimulationClock().seconds() == 0.0
+
+
+def test_a_run_with_two_kernels_counts_neither_compile_and_its_clock_never_steps_back():
+    """The clock the progress bar reads: compile seconds left out as each kernel group compiles, then run.json's."""
+    from tdlab.api import execute, prepare
+
+    from conftest import tiny_linear_study
+
+    study = tiny_linear_study(episodes=20, seeds=2, grid={},
+                              cases=[{"env.id": "CartPole-v1"}, {"env.id": "MountainCar-v0"}])
+    prepared = prepare(study)
+    clock = SimulationClock()
+    readings = []
+    results = execute(prepared, lambda episodes, steps: readings.append(clock.seconds()), clock=clock)
+    run = results.run
+    assert readings and readings == sorted(readings)  # no jump back when the second kernel has compiled
+    assert readings[-1] <= run["simulation_seconds"]
+    # Locally, the wall time is the simulation and the compiling (of both kernels), nothing else left out.
+    assert abs(run["simulation_seconds"] + run["compile_seconds"] - run["seconds"]) < 1e-3
+    assert len({a.study.env.id for a in prepared.agents}) == 2
