@@ -89,7 +89,7 @@ def test_the_python_paths_step_binds_the_kernels_rule_and_learner_functions(lear
         assert getattr(step, name) is getattr(kernel, name)
     text = source(parts, 0)
     assert f"from {parts.rule.module} import learn as learn\n" in text
-    assert "rule_views(rule_arrays, i)" in text
+    assert f"from {parts.rule.module} import rule_scratch as rule_scratch\n" in text
 
 
 def test_a_kernel_module_is_written_once_and_reused(tmp_path):

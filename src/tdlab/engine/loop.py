@@ -10,7 +10,9 @@ kernel's; the parts are compiled once and cached, so kernels that share parts
 share them): the per-step code holds no branch on the kind of environment,
 features, learner or rule.
 
-The names the loop calls, by role (the contracts are in :mod:`tdlab.engine.parts`):
+The names the loop calls, by role (the contracts are in :mod:`tdlab.engine.parts`; the
+allocators ``make_input``, ``trace_new`` and ``rule_scratch`` are plain numpy functions,
+called by the Python loop over agents, ``run_population``):
 
 - environment: ``env_reset``, ``env_step``, ``env_stats_reset``,
   ``env_stats_update`` and the constant ``N_STATS``;
@@ -29,9 +31,6 @@ The names the loop calls, by role (the contracts are in :mod:`tdlab.engine.parts
   → δ (the whole update of a transition, made with the learner's functions, which the loop
   passes in), and the constants ``CHOOSES_NEXT_FIRST`` and ``USES_TRACES`` (numba folds them:
   a rule without traces allocates zero-size ones);
-- ``scale_views``/``encoder_views``/``learner_views``/``rule_views(arrays, i)``: agent i's
-  tuple out of the population's stacked arrays (written by the assembler for
-  each part's number of arrays).
 
 Per agent and step (Q-learning, S&B §6.5)::
 
@@ -67,25 +66,6 @@ from tdlab.learners.tabular import (  # noqa: F401
 
 N_STATS = 0
 
-
-@njit(cache=True)
-def scale_views(arrays, i):
-    return ()
-
-
-@njit(cache=True)
-def encoder_views(arrays, i):
-    return (arrays[0][i], arrays[1][i], arrays[2][i])
-
-
-@njit(cache=True)
-def learner_views(arrays, i):
-    return ()
-
-
-@njit(cache=True)
-def rule_views(arrays, i):
-    return ()
 # END PARTS
 
 
@@ -94,13 +74,12 @@ import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402,F811
 
 from tdlab.engine.episodes import EVAL, TRAIN, episode_slot  # noqa: E402
-from tdlab.engine.random import copy_state  # noqa: E402
 from tdlab.envs.compiled import MAX_STATE_DIM  # noqa: E402
 from tdlab.exploration.schedules import VISITS, epsilon_at  # noqa: E402
 from tdlab.learners.td import choose, epsilon_greedy  # noqa: E402
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, nogil=True)
 def run_agent(
     ep_start, ep_stop, n_train, every, n_eval, max_steps, env_params, obs_dim, N, F, L, R, w,
     gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
@@ -187,7 +166,6 @@ def run_agent(
     return diverged
 
 
-@njit(cache=True, nogil=True)
 def run_population(
     ep_start, ep_stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
     scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w,
@@ -199,34 +177,42 @@ def run_population(
     The record arrays are the chunk's window: column ``j`` is episode
     ``ep_start + j``.  ``block`` is one thread's share of the agents (see
     :func:`tdlab.engine.kernel.thread_blocks`): the caller runs one call per
-    thread at once (compiled with ``nogil``, so the calls run in parallel), and
-    no two blocks share an agent, so each agent's rows are written by one
-    thread only.  ``n_total[i]`` is agent i's number of engine episodes.
+    thread at once, and no two blocks share an agent, so each agent's rows are
+    written by one thread only.  ``n_total[i]`` is agent i's number of engine
+    episodes.  An empty range (``ep_start == ep_stop``) calls ``run_agent``
+    once, for the block's first agent, to run no episode: it compiles the
+    kernel (or loads it from numba's cache) and changes nothing.
 
-    The threads are Python's, not a numba ``prange``: the parallel loop cost
-    seconds of compile time per kernel and bought nothing a static split of the
-    agents over threads does not give.
+    This loop is Python's, not numba's: ``run_agent`` is compiled ``nogil``, so
+    the threads' calls run in parallel, and the loop over agents costs
+    microseconds per agent and chunk.  Compiled, it cost seconds of compile
+    time per kernel: its module would link and optimise ``run_agent``'s whole
+    body a second time.  Every array ``run_agent`` works in is allocated here
+    (numpy), by the parts' allocators, which are plain Python for the same reason.
     """
-    for k in range(block.shape[0]):
-        i = block[k]
+    compile_only = ep_stop == ep_start
+    for i in block:
         if diverged_at[i] >= 0:
             continue
-        stop = min(ep_stop, n_total[i])
-        if stop <= ep_start:
+        stop = max(ep_start, min(ep_stop, n_total[i]))
+        if stop == ep_start and not compile_only:
             continue
-        F = encoder_views(encoder_arrays, i)
+        F = tuple(a[i] for a in encoder_arrays)
         agent_w = w[i]
-        agent_rng = copy_state(rng[i])  # private copies: agents on other threads never write their cache lines
-        agent_eval_rng = copy_state(eval_rng[i])
+        n_actions = agent_w.shape[0]
+        agent_rng = rng[i].copy()  # private copies: agents on other threads never write their cache lines
+        agent_eval_rng = eval_rng[i].copy()
         diverged_at[i] = run_agent(
             ep_start, stop, n_train[i], every[i], n_eval[i], max_steps[i], env_params[i], obs_dim,
-            scale_views(scale_arrays, i), F, learner_views(learner_arrays, i), rule_views(rule_arrays, i), agent_w,
+            tuple(a[i] for a in scale_arrays), F, tuple(a[i] for a in learner_arrays),
+            tuple(a[i] for a in rule_arrays), agent_w,
             gamma[i], alpha_kind[i], alpha_params[i], eps_kind[i], eps_params[i], truncation_ends[i] != 0,
             agent_rng, agent_eval_rng, ret[i], disc_ret[i], length[i], eps_out[i], stats_out[i],
             np.zeros(MAX_STATE_DIM), np.zeros(obs_dim), np.zeros(obs_dim), make_input(agent_w, F, obs_dim),
-            make_input(agent_w, F, obs_dim), np.zeros(agent_w.shape[0]), np.zeros(agent_w.shape[0]), np.zeros(N_STATS),
-            rule_scratch(agent_w.shape[0]), trace_new(agent_w, USES_TRACES),  # Z: zero-size without traces
+            make_input(agent_w, F, obs_dim), np.zeros(n_actions), np.zeros(n_actions), np.zeros(N_STATS),
+            rule_scratch(n_actions), trace_new(agent_w, USES_TRACES),  # Z: zero-size without traces
         )  # fmt: skip
-        for j in range(agent_rng.shape[0]):  # element by element: a slice assignment compiles numba's shape-error text
-            rng[i, j] = agent_rng[j]
-            eval_rng[i, j] = agent_eval_rng[j]
+        rng[i] = agent_rng
+        eval_rng[i] = agent_eval_rng
+        if compile_only:
+            return

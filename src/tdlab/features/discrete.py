@@ -69,6 +69,5 @@ def encode(s, F, x, learning):
 WRITES_X = False
 
 
-@njit(cache=True)
 def make_input(w, F, obs_dim):
     return np.zeros(1)

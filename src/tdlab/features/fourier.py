@@ -81,7 +81,6 @@ def encode(s, F, x, learning):
 WRITES_X = True
 
 
-@njit(cache=True)
 def make_input(w, F, obs_dim):
     """x(s): one entry per weight of an action."""
     return np.zeros(w.shape[1])

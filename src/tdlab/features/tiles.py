@@ -323,7 +323,6 @@ def tile_coding(features, obs_dim: int, bounds_of) -> TileCoding:
 WRITES_X = True
 
 
-@njit(cache=True)
 def make_input(w, F, obs_dim):
     """``tilings`` active indices, then ``obs_dim`` + ``obs_dim + 1`` int64 of scratch."""
     return np.full(F[5] + 2 * obs_dim + 1, -1, dtype=np.int64)

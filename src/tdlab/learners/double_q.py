@@ -34,7 +34,6 @@ CHOOSES_NEXT_FIRST = False
 USES_TRACES = False
 
 
-@njit(cache=True)
 def rule_scratch(n_actions):
     """Row 0: Q_this(S′, ·) for the argmax; row 1: Q2(s, ·) while summing."""
     return np.zeros((2, n_actions))

@@ -38,7 +38,6 @@ def update_scaled(w, a, phi, alpha, delta, L):
     scaled_linear_update(w, a, phi, alpha, delta, L[0])
 
 
-@njit(cache=True)
 def trace_new(w, used):
     return traces.new_dense(w, used)
 

@@ -17,7 +17,6 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
 def rule_scratch(n_actions):
     """No scratch."""
     return np.zeros((0, n_actions))

@@ -85,7 +85,6 @@ def part_update(w, a, phi, alpha, delta, L):
     update(w, a, phi, alpha, delta)
 
 
-@njit(cache=True)
 def trace_new(w, used):
     return traces.new_listed(w.shape[0] * w.shape[1], used)
 

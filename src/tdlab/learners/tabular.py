@@ -42,7 +42,6 @@ def update_by_visits(w, a, phi, alpha, delta, L):
     tabular_update(w, a, phi, visit_step_size(visits, a, phi, power), delta)
 
 
-@njit(cache=True)
 def trace_new(w, used):
     return traces.new_listed(w.shape[0] * w.shape[1], used)
 

@@ -44,7 +44,6 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
 def new_listed(n_weights, used):
     """Listed traces over ``n_weights`` weights (zero-size when the rule keeps no traces)."""
     n = n_weights if used else 0
@@ -130,7 +129,6 @@ def dutch_listed(Z, width, a, idx, alpha, decay):
             z[i] += add
 
 
-@njit(cache=True)
 def new_dense(w, used):
     """Dense traces shaped like w (zero-size when the rule keeps no traces), in the listed tuple's shape."""
     n = w.shape[0] * w.shape[1] if used else 0

@@ -33,7 +33,6 @@ CHOOSES_NEXT_FIRST = True
 USES_TRACES = True
 
 
-@njit(cache=True)
 def rule_scratch(n_actions):
     """``S[0, 0]`` is Q_old."""
     return np.zeros((1, n_actions))
