@@ -135,9 +135,11 @@ def test_ray_address_in_the_environment_is_the_address_that_is_checked(tmp_path,
 
 
 def test_the_cli_refuses_an_unreachable_auto_before_building_anything(tmp_path, monkeypatch):
-    import ray  # noqa: F401  (the test extra installs it; --executor ray needs it to get this far)
+    import ray  # the test extra installs it; --executor ray needs it to get this far
 
     no_agent_is_built(monkeypatch)
+    # A `tdlab run` process starts without Ray; this one may hold the suite's local instance (tests share it).
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump(tiny_linear_study()))
     message = refused(["run", str(study), "--out", str(tmp_path / "r"), "--executor", "ray", "--address", "auto"],

@@ -283,12 +283,12 @@ def run(
     if compile_seconds >= 1.0:
         out.print(f"compiling the engine took {compile_seconds:.1f} s more (once per tdlab version and kind of "
                   "study: the compiled code is cached, so later runs start in seconds)")
-    out.print(f"run folder: {target}", markup=False, highlight=False)  # paths are user text
+    out.print(f"run folder: {target}", markup=False, highlight=False, soft_wrap=True)  # paths are user text
     if figures_failed is not None:
         console.print(f"[bold red]figures failed:[/] {escape(_short(str(figures_failed)))}", highlight=False)
         raise typer.Exit(EXIT_RUN_FAILED)
     if plots:
-        out.print(f"figures:    {target / rundir.PLOTS_DIR}", markup=False, highlight=False)
+        out.print(f"figures:    {target / rundir.PLOTS_DIR}", markup=False, highlight=False, soft_wrap=True)
         _print_skipped(target / rundir.PLOTS_DIR)
 
 
@@ -310,7 +310,7 @@ def _print_skipped(folder: Path) -> None:
     note = folder / SKIPPED_FILE
     if note.is_file():
         for line in note.read_text().splitlines():
-            out.print(f"  not drawn: {line}", markup=False, highlight=False)
+            out.print(f"  not drawn: {line}", markup=False, highlight=False, soft_wrap=True)
 
 
 #: How the CLI says to go on from kept work.
@@ -345,7 +345,7 @@ def plot(directory: Path = typer.Argument(..., help="A run folder written by `td
         _fail(str(exc))
         return
     for path in files:
-        out.print(str(path), markup=False, highlight=False)
+        out.print(str(path), markup=False, highlight=False, soft_wrap=True)
     _print_skipped(Path(directory) / "plots")
 
 
