@@ -16,9 +16,9 @@ with the same messages, from what is known without the engine:
 Anything that needs more (a user's ``env.import``, a Gymnasium environment
 made to read its spaces, a keyword the table does not know) is left to
 ``prepare``, which checks everything again: this module only answers sooner,
-never differently — except that a study whose ``env:`` value the kernel
-itself would refuse (only the engine checks those) *and* that cannot fit is
-told that it cannot fit.
+never differently.  A configuration with ``env:`` keywords is left to
+``prepare`` too: only the kernel validates their values, and ``prepare`` says
+what is wrong with a bad value before whether the run fits.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ def refuse_before_the_engine(configurations, engine: Engine) -> None:
     spaces = []
     for configuration in configurations:
         study = configuration.study
+        if study.env_kwargs():
+            return  # keywords only the kernel validates: its message about a bad value comes first, as in prepare
         known = known_spaces(study, engine)
         if known is not None:
             spaces.append(known)
