@@ -51,38 +51,47 @@ def band(samples: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.ndarra
         return chunked_bootstrap_ci(samples)
     counts = resample_counts(n_seeds).astype(float)
     if n_seeds <= SMALL_PRODUCT_SEEDS:  # einsum, not @: BLAS's threads would spin on a busy machine for so little
-        means = np.einsum("sp,rs->pr", samples, counts) / n_seeds               # points × resamples
+        # Both operands row-major in the order of the result's axes: einsum then writes the result row-major
+        # (points × resamples), the layout the selection below reads fastest, with no copy in between.
+        means = np.einsum("ps,sr->pr", np.ascontiguousarray(samples.T), np.ascontiguousarray(counts.T))
+        means /= n_seeds
     else:
         means = samples.T @ counts.T / n_seeds
     alpha = (1 - confidence) / 2
-    low, high = linear_quantiles(means, (alpha, 1 - alpha))
+    low, high = linear_quantiles(means, (alpha, 1 - alpha), overwrite=True)  # ``means`` is this call's own
     flat = np.ptp(samples, axis=0) == 0
     return np.where(flat, mean, low), np.where(flat, mean, high)
 
 
-def linear_quantiles(values: np.ndarray, quantiles: tuple[float, ...]) -> list[np.ndarray]:
+def linear_quantiles(values: np.ndarray, quantiles: tuple[float, ...], overwrite: bool = False) -> list[np.ndarray]:
     """``np.quantile(values, q, axis=-1)`` (its default, linear method) for each q, by selection, not sorting.
 
     Each quantile lies between two neighbouring order statistics: one is found
     by partitioning the rows at it, the other is the largest value left of it
     (or the smallest right of it), so no row is sorted.  The interpolation is
     numpy's own (``_lerp``), so the values are ``np.quantile``'s.
+
+    The rows are partitioned in place, at one index per quantile, in one
+    row-major array: ``values`` itself when ``overwrite`` (its rows are then
+    reordered, their values kept), else a copy.  Measured for 300 points ×
+    2,000 resamples, numpy's partition at two indices at once, into a new
+    array each time, or of column-major rows costs about twice as much, and
+    the selection is most of a band's cost.  A partition only reorders a row,
+    so the next partition finds the same order statistics.
     """
     n = values.shape[-1]
-    plan = []
+    work = values if overwrite and values.flags.c_contiguous else np.array(values, dtype=float, order="C")
+    out = []
     for q in quantiles:
         h = (n - 1) * q
         below = min(int(np.floor(h)), n - 1)
         kth = below + 1 if below + 1 < n and below < n / 2 else below   # the order statistic found directly
-        plan.append((h, below, kth))
-    part = np.partition(values, sorted({kth for _, _, kth in plan}), axis=-1)
-    out = []
-    for h, below, kth in plan:
+        work.partition(kth, axis=-1)
         if kth == below:
-            a = part[..., below]
-            c = part[..., below + 1:].min(axis=-1) if below + 1 < n else a
+            a = work[..., below].copy()  # copies: the next partition reorders ``work``
+            c = work[..., below + 1:].min(axis=-1) if below + 1 < n else a
         else:
-            a, c = part[..., :kth].max(axis=-1), part[..., kth]
+            a, c = work[..., :kth].max(axis=-1), work[..., kth].copy()
         t = h - below
         diff = c - a
         out.append(c - diff * (1 - t) if t >= 0.5 else a + diff * t)
