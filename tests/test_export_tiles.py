@@ -59,6 +59,42 @@ def test_the_run_folder_keeps_the_index_hash_table(tiles_run):
     np.testing.assert_array_equal(agent.iht_counts, before)  # acting never changes the learned table
 
 
+def test_q_values_of_many_observations_are_each_ones_q_values_bit_for_bit(tiles_run):
+    """The batch (one compiled loop) equals the one-observation call row by row, a full, hashing table included."""
+    directory, _ = tiles_run
+    for agent in (0, 1):
+        trained = load_agent(directory, agent)
+        table = trained._featurize.agent
+        before = (table.iht_keys.copy(), table.iht_slots.copy(), table.iht_counts.copy())
+        many = trained.q_values_many(OBSERVATIONS)
+        assert many.shape == (len(OBSERVATIONS), trained.w.shape[0]) and np.abs(many).max() > 0.1
+        np.testing.assert_array_equal(many, np.array([trained.q_values(obs) for obs in OBSERVATIONS]))
+        for was, now in zip(before, (table.iht_keys, table.iht_slots, table.iht_counts)):
+            np.testing.assert_array_equal(now, was)  # looking up never inserts
+    with pytest.raises(ValueError, match="observations: expected an N × observation-size array"):
+        trained.q_values_many(OBSERVATIONS[0])
+
+
+def test_the_cost_to_go_grid_is_the_mean_of_each_points_values(tiles_run):
+    """cost_to_go evaluates the whole grid at once; each point is still −max_a q at (p_j, v_i), averaged over agents."""
+    from tdlab.plots.cost_to_go import cost_to_go
+
+    directory, _ = tiles_run
+    agents = [load_agent(directory, 0), load_agent(directory, 1)]
+    low, high = (-1.2, -0.07), (0.6, 0.07)
+    positions, velocities, C = cost_to_go(agents, low, high, n=9)
+    expected = np.zeros((9, 9))
+    for agent in agents:
+        for i, v in enumerate(np.linspace(low[1], high[1], 9)):
+            for j, p in enumerate(np.linspace(low[0], high[0], 9)):
+                expected[i, j] -= agent.q_values(np.array([p, v])).max()
+    np.testing.assert_array_equal(positions, np.linspace(low[0], high[0], 9))
+    np.testing.assert_array_equal(velocities, np.linspace(low[1], high[1], 9))
+    np.testing.assert_array_equal(C, expected / 2)
+    assert np.ptp(C) > 0  # the grid is not flat: rows and columns cannot be swapped unnoticed
+    assert not np.array_equal(C, C.T)
+
+
 def test_the_runtime_gives_tdlabs_q_values_bit_for_bit(tiles_run, tmp_path):
     directory, _ = tiles_run
     for agent in (0, 1):

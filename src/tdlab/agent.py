@@ -59,6 +59,24 @@ class TrainedAgent:
             td.tabular_q(self.w, s, q)
         return q
 
+    def q_values_many(self, observations) -> np.ndarray:
+        """``q(s, a)`` for each row ``s`` of ``observations`` (N × observation size): an N × actions array.
+
+        Row ``n`` equals ``q_values(observations[n])``.  A tile-coded agent's
+        rows go through one compiled loop (:func:`tdlab.learners.sparse_linear.values_at`),
+        the others through :meth:`q_values` row by row.
+        """
+        observations = np.ascontiguousarray(observations, dtype=np.float64)
+        if observations.ndim != 2:
+            raise ValueError(f"observations: expected an N × observation-size array, got shape {observations.shape}")
+        coding = self._featurize.tile_coding
+        if coding is None:
+            return np.array([self.q_values(row) for row in observations]).reshape(len(observations), self.w.shape[0])
+        q = np.zeros((len(observations), self.w.shape[0]))
+        sparse_linear.values_at(self.w, observations, self._featurize.tiles_encoder(),
+                                np.zeros(coding.tilings, dtype=np.int64), q)
+        return q
+
     def act(self, observation) -> int:
         """The greedy action: the lowest index among equal values, the rule of the test phase and the runtime."""
         return int(td.greedy_first(self.q_values(observation)))

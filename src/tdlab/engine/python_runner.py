@@ -93,6 +93,10 @@ class Featurizer:
         self._encode, self._F = parts.encoder.function("encode"), parts.encoder.views([agent])
         self._scratch = np.zeros(agent.obs_dim)
 
+    def tiles_encoder(self) -> tuple:
+        """The tiles encoder's argument tuple ``F`` of this agent (:func:`tdlab.features.tiles.encode`); tile coding only."""
+        return self._tiles_F
+
     def __call__(self, obs, x: np.ndarray, insert: bool = False) -> int:
         """The table index of ``obs``, or 0 after writing its features (or active tiles) into ``x``."""
         if self.discrete is not None:

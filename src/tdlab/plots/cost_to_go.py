@@ -24,11 +24,11 @@ def cost_to_go(trained_agents, low, high, n: int = GRID) -> tuple[np.ndarray, np
     """``(positions, velocities, C)`` with ``C[i, j]`` the mean over agents of −max_a q((p_j, v_i), a)."""
     positions = np.linspace(low[0], high[0], n)
     velocities = np.linspace(low[1], high[1], n)
+    VV, PP = np.meshgrid(velocities, positions, indexing="ij")
+    grid = np.column_stack([PP.ravel(), VV.ravel()])  # row i·n + j is (p_j, v_i)
     total = np.zeros((n, n))
-    for agent in trained_agents:
-        for i, v in enumerate(velocities):
-            for j, p in enumerate(positions):
-                total[i, j] -= agent.q_values(np.array([p, v])).max()
+    for agent in trained_agents:  # the whole grid at once: one call per agent, not one per point
+        total -= agent.q_values_many(grid).max(axis=1).reshape(n, n)
     return positions, velocities, total / max(1, len(trained_agents))
 
 
