@@ -106,15 +106,22 @@ def load_agent(directory: str | Path, agent: int) -> TrainedAgent:
     return trained_agent(Results.load(directory, episodes="lazy"), agent, directory)  # it needs no episode row
 
 
-def trained_agent(results: Results, agent: int, directory: str | Path = "the run") -> TrainedAgent:
-    """Agent ``agent`` of loaded ``results`` (a run folder's tables), ready to act."""
+def trained_agent(results: Results, agent: int, directory: str | Path = "the run",
+                  configurations: list | None = None) -> TrainedAgent:
+    """Agent ``agent`` of loaded ``results`` (a run folder's tables), ready to act.
+
+    ``configurations`` is ``expand(results.config)``'s list when the caller has
+    it already: expanding a study costs about 20 ms, more than the rest of
+    loading an agent, and a figure loads every seed of every configuration.
+    """
     n_agents = len(results.agents)
     if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)) or not 0 <= agent < n_agents:
         raise UserError(f"--agent: {agent} is out of range (the run has agents 0 … {n_agents - 1})")
     if f"{agent}/w" not in results.learned:
         raise UserError(f"{directory}: {rundir.LEARNED_FILE} holds no weights for agent {agent}")
     row = results.agents.loc[results.agents["agent"] == agent].iloc[0]
-    _, configurations = expand(results.config)
+    if configurations is None:
+        _, configurations = expand(results.config)
     configuration = configurations[int(row["config"])]
     w = results.learned[f"{agent}/w"]
     unit_W = results.learned.get(f"{agent}/unit_W", np.zeros((0, 0)))

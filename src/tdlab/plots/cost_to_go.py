@@ -46,17 +46,32 @@ def plot_cost_to_go(results, configurations, path: Path, low, high, labels=("pos
                                "seeds (diverged seeds left out). With −1 per step and γ = 1 it estimates the steps left "
                                "to the goal.")
     for ax, heading, members in zip(axes, headings, healthy):
-        trained = [trained_agent(results, int(a)) for a in members["agent"]]
+        trained = [trained_agent(results, int(a), configurations=configurations) for a in members["agent"]]
         panel_title(ax, heading)
         if trained:
             P, V, C = cost_to_go(trained, low, high)
             PP, VV = np.meshgrid(P, V)
             ax.plot_surface(PP, VV, C, cmap="viridis", linewidth=0, antialiased=True)
-        ax.set_xlabel(labels[0], fontsize=7)
-        ax.set_ylabel(labels[1], fontsize=7)
-        ax.set_zlabel("−max_a q(s, a)", fontsize=7)
-        ax.tick_params(labelsize=6)
+        _label_axes(ax, labels)
     return save(fig, path)
+
+
+#: Intervals between major ticks on each axis of a 3-D panel.  A 3-D axis makes and draws its ticks
+#: twice per drawing (grid lines, then labels), about 2 ms of CPU per tick: with matplotlib's default
+#: of up to nine ticks the ticks were most of a 42-panel figure's time.
+SURFACE_TICKS = 4
+
+
+def _label_axes(ax, labels) -> None:
+    """A 3-D panel's axis labels and its few ticks (:data:`SURFACE_TICKS` intervals per axis)."""
+    from tdlab.plots.layout import inside_locator
+
+    ax.set_xlabel(labels[0], fontsize=7)
+    ax.set_ylabel(labels[1], fontsize=7)
+    ax.set_zlabel("−max_a q(s, a)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(inside_locator(SURFACE_TICKS))
 
 
 def _surfaces_grid(headings: list[str], title: str, caption: str):
@@ -122,8 +137,5 @@ def plot_cost_to_go_snapshots(results, configuration, path: Path, low, high, lab
         PP, VV = np.meshgrid(P, V)
         ax.plot_surface(PP, VV, C, cmap="viridis", linewidth=0, antialiased=True)
         panel_title(ax, heading)
-        ax.set_xlabel(labels[0], fontsize=7)
-        ax.set_ylabel(labels[1], fontsize=7)
-        ax.set_zlabel("−max_a q(s, a)", fontsize=7)
-        ax.tick_params(labelsize=6)
+        _label_axes(ax, labels)
     return save(fig, path)

@@ -20,6 +20,7 @@ from functools import lru_cache
 
 import matplotlib
 from matplotlib.font_manager import FontProperties
+from matplotlib.ticker import MaxNLocator
 
 TITLE_SIZE = 10
 PANEL_TITLE_SIZE = 9
@@ -141,6 +142,27 @@ def title(ax, text: str, size: float = PANEL_TITLE_SIZE) -> None:
 PANEL_TICKS = 4
 
 
+class InsideLocator(MaxNLocator):
+    """matplotlib's ``MaxNLocator``, less the ticks outside the axis's range.
+
+    ``MaxNLocator`` also returns a tick beyond each end of the range; matplotlib
+    makes a tick (two lines and two labels, about a millisecond of CPU) for every
+    location and then draws only those inside, so the figure is the same
+    without them, and a grid of dozens of panels is drawn a tenth or so faster.
+    """
+
+    def __call__(self):
+        low, high = sorted(self.axis.get_view_interval())
+        ticks = self.tick_values(low, high)
+        slack = (high - low) * 1e-6  # wider than matplotlib's own test of "inside": no drawn tick is dropped
+        return ticks[(ticks >= low - slack) & (ticks <= high + slack)]
+
+
+def inside_locator(nbins: int = PANEL_TICKS) -> InsideLocator:
+    """The ticks of a panel: at most ``nbins`` intervals at 1, 2, 2.5 or 5 × a power of ten, inside its range."""
+    return InsideLocator(nbins=nbins, steps=[1, 2, 2.5, 5, 10])
+
+
 def share_limits(axes, x: bool = True, y: bool = True) -> None:
     """Give the visible panels of a grid one x range and/or one y range (the union of their own), once.
 
@@ -164,12 +186,10 @@ def share_limits(axes, x: bool = True, y: bool = True) -> None:
         for ax in shown:
             ax.set_ylim(min(lows), max(highs))
     # Small multiples read with a few ticks; each tick costs two lines and a label to make and draw.
-    from matplotlib.ticker import MaxNLocator
-
     for ax in shown:
         for axis, limited in ((ax.xaxis, x), (ax.yaxis, y)):
             if limited and axis.get_scale() == "linear":
-                axis.set_major_locator(MaxNLocator(nbins=PANEL_TICKS, steps=[1, 2, 2.5, 5, 10]))
+                axis.set_major_locator(inside_locator())
     rows, cols = grid.shape
     for r in range(rows):
         for c in range(cols):
