@@ -30,11 +30,58 @@ def test_band_of_one_seed_is_its_value():
     assert low.tolist() == high.tolist() == [1.0, 2.0, 3.0]
 
 
-@pytest.mark.parametrize("quantiles", [(0.025, 0.975), (0.0, 1.0), (0.5,), (0.3, 0.7)])
-def test_linear_quantiles_are_numpys(quantiles):
+@pytest.mark.parametrize("quantiles", [(0.025, 0.975), (0.975, 0.025), (0.0, 1.0), (0.5,), (0.3, 0.7), (0.9, 0.1, 0.5)])
+@pytest.mark.parametrize("layout", ["rows", "columns", "overwrite"])
+def test_linear_quantiles_are_numpys(quantiles, layout):
+    """Each quantile is numpy's, whatever the order asked, the memory layout, or in place (one partition per quantile)."""
     values = np.random.default_rng(3).normal(size=(40, 2000))
-    for got, want in zip(bands.linear_quantiles(values, quantiles), np.quantile(values, quantiles, axis=-1)):
-        assert np.array_equal(got, want)
+    values[:, :300] = np.round(values[:, :300], 1)  # ties
+    if layout == "columns":
+        values = np.asfortranarray(values)
+    want = np.quantile(values, quantiles, axis=-1)
+    kept = values.copy()
+    got = bands.linear_quantiles(values, quantiles, overwrite=layout == "overwrite")
+    for g, w in zip(got, want):
+        assert np.array_equal(g, w)
+    if layout != "overwrite":
+        assert np.array_equal(values, kept)  # a copy was partitioned, not the caller's array
+    else:
+        assert np.array_equal(np.sort(values, axis=-1), np.sort(kept, axis=-1))  # reordered, the same values
+
+
+def test_band_bounds_are_the_quantiles_of_the_resample_means():
+    """The resample means' new layout and selection give the bounds of the plain formula (quantiles of the einsum)."""
+    from tdlab.results.stats import CONFIDENCE
+
+    samples = np.random.default_rng(5).normal(size=(10, 300))
+    counts = bands.resample_counts(10).astype(float)
+    means = np.einsum("sp,rs->pr", samples, counts) / 10
+    alpha = (1 - CONFIDENCE) / 2
+    want_low, want_high = np.quantile(means, (alpha, 1 - alpha), axis=-1)
+    low, high = bands.band(samples)
+    assert np.array_equal(low, want_low) and np.array_equal(high, want_high)
+
+
+@pytest.mark.parametrize("limits", [(0, 1000), (-120, 120), (8.3, 500.2), (-0.07, 0.07), (3, 3.0001), (-1e6, -2)])
+def test_panel_ticks_are_maxnlocators_inside_the_range(limits):
+    """InsideLocator makes only the ticks matplotlib would draw: MaxNLocator's, less those beyond the range."""
+    from matplotlib.ticker import MaxNLocator
+
+    from tdlab.plots.layout import PANEL_TICKS, inside_locator
+    from tdlab.plots.style import plt
+
+    fig, ax = plt.subplots()
+    ax.set_xlim(*limits)
+    ax.xaxis.set_major_locator(inside_locator())
+    everything = MaxNLocator(nbins=PANEL_TICKS, steps=[1, 2, 2.5, 5, 10]).tick_values(*limits)
+    low, high = limits
+    assert ax.get_xticks().tolist() == [t for t in everything if low <= t <= high]
+    if limits == (-120, 120):  # MaxNLocator reaches out to ±200; those two ticks are not made
+        assert everything.tolist() == [-200, -100, 0, 100, 200] and ax.get_xticks().tolist() == [-100, 0, 100]
+    fig.canvas.draw()
+    drawn = [tick.get_loc() for tick in ax.xaxis.get_major_ticks() if tick.get_visible()]
+    assert drawn == ax.get_xticks().tolist()
+    plt.close(fig)
 
 
 def test_windows_are_steps_across_their_span():
