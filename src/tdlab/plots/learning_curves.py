@@ -101,6 +101,9 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
              "Diverged seeds are left out and counted in the legend."
              + (f" The y axis is fixed to {y_range[0]:g} … {y_range[1]:g} (plots.learning_curves.y_range): "
                 "returns outside it are cut off." if y_range is not None else ""))
+    # Every agent's returns by episode, pivoted once (a configuration's rows are then a lookup, not a scan).
+    returns = train.pivot(index="agent", columns="episode", values="return")
+    recorded = train.assign(_row=True).pivot(index="agent", columns="episode", values="_row").notna()
     headings = [[", ".join(f"{short(k)}={v}" for k, v in ((row_key, rv), (col_key, cv)) if k) for cv in col_values]
                 for rv in row_values]
     fig, axes = panel_grid(len(row_values), len(col_values), panel=(4.0, 2.5), caption=words,
@@ -130,8 +133,8 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                 if healthy.empty:
                     ax.plot([], [], linestyle="none", marker="x", color=colour, label=name)
                     continue
-                mine = train[train["agent"].isin(healthy["agent"])]
-                pivot = mine.pivot(index="agent", columns="episode", values="return")
+                ids = sorted(healthy["agent"])
+                pivot = returns.loc[ids, recorded.loc[ids].any(axis=0)]  # the episodes these agents have rows for
                 x, mean, low, high = curve(pivot.to_numpy())
                 x = pivot.columns.to_numpy()[x]  # episode numbers (record.every keeps every k-th)
                 ax.plot(x, mean, color=colour, lw=1.4, label=name)
