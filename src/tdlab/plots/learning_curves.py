@@ -133,7 +133,7 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
                 if healthy.empty:
                     ax.plot([], [], linestyle="none", marker="x", color=colour, label=name)
                     continue
-                ids = sorted(healthy["agent"])
+                ids = returns.index.intersection(healthy["agent"])  # in agent order; none if they have no rows
                 pivot = returns.loc[ids, recorded.loc[ids].any(axis=0)]  # the episodes these agents have rows for
                 x, mean, low, high = curve(pivot.to_numpy())
                 x = pivot.columns.to_numpy()[x]  # episode numbers (record.every keeps every k-th)
