@@ -59,6 +59,24 @@ class TrainedAgent:
             td.tabular_q(self.w, s, q)
         return q
 
+    def q_values_many(self, observations) -> np.ndarray:
+        """``q(s, a)`` for each row ``s`` of ``observations`` (N × observation size): an N × actions array.
+
+        Row ``n`` equals ``q_values(observations[n])``.  A tile-coded agent's
+        rows go through one compiled loop (:func:`tdlab.learners.sparse_linear.values_at`),
+        the others through :meth:`q_values` row by row.
+        """
+        observations = np.ascontiguousarray(observations, dtype=np.float64)
+        if observations.ndim != 2:
+            raise ValueError(f"observations: expected an N × observation-size array, got shape {observations.shape}")
+        coding = self._featurize.tile_coding
+        if coding is None:
+            return np.array([self.q_values(row) for row in observations]).reshape(len(observations), self.w.shape[0])
+        q = np.zeros((len(observations), self.w.shape[0]))
+        sparse_linear.values_at(self.w, observations, self._featurize.tiles_encoder(),
+                                np.zeros(coding.tilings, dtype=np.int64), q)
+        return q
+
     def act(self, observation) -> int:
         """The greedy action: the lowest index among equal values, the rule of the test phase and the runtime."""
         return int(td.greedy_first(self.q_values(observation)))
@@ -88,15 +106,22 @@ def load_agent(directory: str | Path, agent: int) -> TrainedAgent:
     return trained_agent(Results.load(directory, episodes="lazy"), agent, directory)  # it needs no episode row
 
 
-def trained_agent(results: Results, agent: int, directory: str | Path = "the run") -> TrainedAgent:
-    """Agent ``agent`` of loaded ``results`` (a run folder's tables), ready to act."""
+def trained_agent(results: Results, agent: int, directory: str | Path = "the run",
+                  configurations: list | None = None) -> TrainedAgent:
+    """Agent ``agent`` of loaded ``results`` (a run folder's tables), ready to act.
+
+    ``configurations`` is ``expand(results.config)``'s list when the caller has
+    it already: expanding a study costs about 20 ms, more than the rest of
+    loading an agent, and a figure loads every seed of every configuration.
+    """
     n_agents = len(results.agents)
     if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)) or not 0 <= agent < n_agents:
         raise UserError(f"--agent: {agent} is out of range (the run has agents 0 … {n_agents - 1})")
     if f"{agent}/w" not in results.learned:
         raise UserError(f"{directory}: {rundir.LEARNED_FILE} holds no weights for agent {agent}")
     row = results.agents.loc[results.agents["agent"] == agent].iloc[0]
-    _, configurations = expand(results.config)
+    if configurations is None:
+        _, configurations = expand(results.config)
     configuration = configurations[int(row["config"])]
     w = results.learned[f"{agent}/w"]
     unit_W = results.learned.get(f"{agent}/unit_W", np.zeros((0, 0)))

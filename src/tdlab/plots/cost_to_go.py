@@ -24,11 +24,11 @@ def cost_to_go(trained_agents, low, high, n: int = GRID) -> tuple[np.ndarray, np
     """``(positions, velocities, C)`` with ``C[i, j]`` the mean over agents of −max_a q((p_j, v_i), a)."""
     positions = np.linspace(low[0], high[0], n)
     velocities = np.linspace(low[1], high[1], n)
+    VV, PP = np.meshgrid(velocities, positions, indexing="ij")
+    grid = np.column_stack([PP.ravel(), VV.ravel()])  # row i·n + j is (p_j, v_i)
     total = np.zeros((n, n))
-    for agent in trained_agents:
-        for i, v in enumerate(velocities):
-            for j, p in enumerate(positions):
-                total[i, j] -= agent.q_values(np.array([p, v])).max()
+    for agent in trained_agents:  # the whole grid at once: one call per agent, not one per point
+        total -= agent.q_values_many(grid).max(axis=1).reshape(n, n)
     return positions, velocities, total / max(1, len(trained_agents))
 
 
@@ -46,17 +46,32 @@ def plot_cost_to_go(results, configurations, path: Path, low, high, labels=("pos
                                "seeds (diverged seeds left out). With −1 per step and γ = 1 it estimates the steps left "
                                "to the goal.")
     for ax, heading, members in zip(axes, headings, healthy):
-        trained = [trained_agent(results, int(a)) for a in members["agent"]]
+        trained = [trained_agent(results, int(a), configurations=configurations) for a in members["agent"]]
         panel_title(ax, heading)
         if trained:
             P, V, C = cost_to_go(trained, low, high)
             PP, VV = np.meshgrid(P, V)
             ax.plot_surface(PP, VV, C, cmap="viridis", linewidth=0, antialiased=True)
-        ax.set_xlabel(labels[0], fontsize=7)
-        ax.set_ylabel(labels[1], fontsize=7)
-        ax.set_zlabel("−max_a q(s, a)", fontsize=7)
-        ax.tick_params(labelsize=6)
+        _label_axes(ax, labels)
     return save(fig, path)
+
+
+#: Intervals between major ticks on each axis of a 3-D panel.  A 3-D axis makes and draws its ticks
+#: twice per drawing (grid lines, then labels), about 2 ms of CPU per tick: with matplotlib's default
+#: of up to nine ticks the ticks were most of a 42-panel figure's time.
+SURFACE_TICKS = 4
+
+
+def _label_axes(ax, labels) -> None:
+    """A 3-D panel's axis labels and its few ticks (:data:`SURFACE_TICKS` intervals per axis)."""
+    from tdlab.plots.layout import inside_locator
+
+    ax.set_xlabel(labels[0], fontsize=7)
+    ax.set_ylabel(labels[1], fontsize=7)
+    ax.set_zlabel("−max_a q(s, a)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(inside_locator(SURFACE_TICKS))
 
 
 def _surfaces_grid(headings: list[str], title: str, caption: str):
@@ -122,8 +137,5 @@ def plot_cost_to_go_snapshots(results, configuration, path: Path, low, high, lab
         PP, VV = np.meshgrid(P, V)
         ax.plot_surface(PP, VV, C, cmap="viridis", linewidth=0, antialiased=True)
         panel_title(ax, heading)
-        ax.set_xlabel(labels[0], fontsize=7)
-        ax.set_ylabel(labels[1], fontsize=7)
-        ax.set_zlabel("−max_a q(s, a)", fontsize=7)
-        ax.tick_params(labelsize=6)
+        _label_axes(ax, labels)
     return save(fig, path)
