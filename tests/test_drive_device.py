@@ -31,6 +31,18 @@ from tdlab.export import export_policy
 
 DEVICE = Path(device_drive.__file__).parent
 RUNTIME = Path(runtime.__file__)
+#: The preset's rays (the default configuration is the thesis robot's five sensors).
+THREE_RAYS = {"sensors": {"rays": [-60, 0, 60]}}
+
+
+def three_rays(folder: Path, **sections) -> str:
+    """A configuration file for the 3-ray policy of these tests, with ``sections`` merged in."""
+    data = {key: dict(value) for key, value in THREE_RAYS.items()}
+    for key, value in sections.items():
+        data.setdefault(key, {}).update(value)
+    path = folder / "three-rays-{}.json".format(len(list(folder.glob("three-rays-*.json"))))
+    path.write_text(json.dumps(data))
+    return str(path)
 
 
 @pytest.fixture(scope="module")
@@ -106,12 +118,14 @@ def test_the_copied_drive_runs_without_site_packages_and_names_missing_packages(
         return subprocess.run([sys.executable, "-I", "-S", "runtime.py", "drive", "policy.json", *args], cwd=copied,
                               capture_output=True, text=True, timeout=120)
 
-    (copied / "framed.json").write_text('{"link": {"i2c_mode": "framed"}}')
+    (copied / "framed.json").write_text('{"link": {"i2c_mode": "framed"}, "sensors": {"rays": [-60, 0, 60]}}')
     for robot, package in (("serial:/dev/ttyACM0", "pyserial"), ("i2c:1:0x04", "smbus2"), ("sim", "tdlab")):
-        result = run("--robot", robot, "--config", "framed.json")
-        assert result.returncode == 2, result.stderr
-        assert result.stderr.count("\n") == 1 and f"pip install {package}" in result.stderr, result.stderr
-    (copied / "robot.yaml").write_text("link: {retries: 2}\n")
+        for attempt in range(2):  # a refused start leaves no log behind, so the same command is refused alike
+            result = run("--robot", robot, "--config", "framed.json", "--log", "steps.jsonl")
+            assert result.returncode == 2, result.stderr
+            assert result.stderr.count("\n") == 1 and f"pip install {package}" in result.stderr, result.stderr
+            assert not (copied / "steps.jsonl").exists()
+    (copied / "robot.yaml").write_text("link: {retries: 2}\nsensors: {rays: [-60, 0, 60]}\n")
     result = run("--robot", "serial:/dev/ttyACM0", "--config", "robot.yaml")
     assert result.returncode == 2 and "PyYAML" in result.stderr and "Traceback" not in result.stderr
     help_text = run("--help")
@@ -123,16 +137,19 @@ def test_the_copied_drive_runs_without_site_packages_and_names_missing_packages(
 
 def test_sim_drive_reaches_the_target_like_the_greedy_test(trained, tmp_path):
     log = tmp_path / "steps.jsonl"
-    status = device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "1000", "--log", str(log)])
-    assert status == 0
+    status = device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "250", "--log", str(log),
+                                "--config", three_rays(tmp_path)])
+    assert status == device_drive.EXIT_STATUS["target-dead-reckoning"] == 9  # only dead reckoning says so
     steps = steps_of(log)
     assert [s["action"] for s in steps] == trained["actions"]
     summary = summary_of(log)
-    assert summary["outcome"] == "target" and summary["stop_acknowledged"] and summary["mean_period_ms"] > 0
+    assert summary["outcome"] == "target-dead-reckoning" and summary["pose_source"] == "dead_reckoning"
+    assert "unconfirmed" in summary["detail"]
+    assert summary["stop_acknowledged"] and summary["mean_period_ms"] > 0
     # --steps: ends (status 4) before the target, with a stop.
     log2 = tmp_path / "short.jsonl"
-    assert device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "1000", "--steps", "10",
-                              "--log", str(log2)]) == device_drive.STEPS == 4
+    assert device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "250", "--steps", "10",
+                              "--log", str(log2), "--config", three_rays(tmp_path)]) == device_drive.STEPS == 4
     assert summary_of(log2)["steps"] == 10 and summary_of(log2)["stop_acknowledged"]
 
 
@@ -147,7 +164,8 @@ def test_bad_input_is_refused_with_status_2_naming_it(trained, tmp_path, capsys)
         (["--robot", "sim", "--steps", "0"], "--steps"),
         (["--robot", "sim", "--rate", "-1"], "--rate"),
         (["--robot", "sim", "--log", str(existing)], "exists"),
-        (["--robot", "i2c:1"], "one-byte"),  # the default sensors come over the link, which byte mode cannot do
+        (["--robot", "i2c:1", "--config", three_rays(tmp_path, sensors={"source": "link"})], "one-byte"),
+        (["--robot", "sim"], "the default is the thesis robot's five sensors"),  # a 3-ray policy, 5 default rays
     ]
     configs = {
         "unknown.json": ({"link": {"retry": 3}}, "config.link.retry"),
@@ -164,7 +182,10 @@ def test_bad_input_is_refused_with_status_2_naming_it(trained, tmp_path, capsys)
     (tmp_path / "broken.json").write_text("{")
     cases.append((["--robot", "sim", "--config", str(tmp_path / "broken.json")], "not valid JSON"))
     cases.append((["--robot", "sim", "--config", str(tmp_path / "robot.toml")], "robot.toml"))
+    default_config = three_rays(tmp_path)
     for args, message in cases:
+        if "--config" not in args and args != ["--robot", "sim"]:
+            args = args + ["--config", default_config]
         assert device_drive.main([policy, *args, "--log", str(tmp_path / "never.jsonl")] if "--log" not in args
                                  else [policy, *args]) == 2, args
         err = capsys.readouterr().err
@@ -181,20 +202,29 @@ def test_bad_input_is_refused_with_status_2_naming_it(trained, tmp_path, capsys)
     open_map = {"arena": {"width": 1000, "height": 1000}, "walls": [], "target": [900, 900, 50, 50],
                 "start": {"x": 500, "y": 500, "heading": 0}}
     (tmp_path / "open.json").write_text(json.dumps(open_map))
-    assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json")]) == 2
+    assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
+                              default_config]) == 2
     assert "config.arena.target" in capsys.readouterr().err
     (tmp_path / "same.json").write_text(json.dumps({"arena": {"target": [900, 900, 50, 50], "target_point": [925, 925],
-                                                              "start": [500, 500, 0]}}))
+                                                              "start": [500, 500, 0]}, **THREE_RAYS}))
     assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
-                              str(tmp_path / "same.json"), "--steps", "3", "--rate", "1000"]) == 4
-    assert device_drive.main([policy, "--robot", "serial:/dev/null", "--map", str(tmp_path / "open.json")]) == 2
+                              str(tmp_path / "same.json"), "--steps", "3", "--rate", "250"]) == 4
+    assert device_drive.main([policy, "--robot", "serial:/dev/null", "--map", str(tmp_path / "open.json"),
+                              "--config", default_config]) == 2
     assert "--map" in capsys.readouterr().err
 
 
 def test_config_defaults_are_the_thesis_robot_and_yaml_reads_like_json(tmp_path):
     config = load_config(None)
     assert config.start == [700, 500, 0] and config.target == [10, 10, 190, 190] and config.target_point == [60, 60]
-    assert config.codes == {"forward": 1, "left": 2, "right": 3} and config.rays == [-60, 0, 60]
+    assert config.codes == {"forward": 1, "left": 2, "right": 3} and config.rays == [-90, -45, 0, 45, 90]
+    assert config.sensor_source == "auto" and config.i2c_mode == "byte" and len(config.ultrasonic) == 5
+    # auto: the one-byte I²C link has no replies, so the sensors are the Pi's; every other link sends them.
+    assert [load_config(None).resolve_sensors(kind) for kind in ("i2c", "serial", "sim")] == ["gpio", "link", "link"]
+    assert RobotConfig({"link": {"i2c_mode": "framed"}}).resolve_sensors("i2c") == "link"
+    assert RobotConfig({"sensors": {"source": "link"}}).resolve_sensors("i2c") == "link"  # as given: refused later
+    with pytest.raises(ConfigError, match="3 rays"):  # auto → gpio checks the pins against the rays
+        RobotConfig({"sensors": {"rays": [-60, 0, 60]}}).resolve_sensors("i2c")
     assert config.moves == {"forward": (5, 0), "left": (5, 10), "right": (5, -10)}
     assert config.watchdog_ms == 500 and config.motion_ms == 200
     (tmp_path / "r.yaml").write_text("dead_reckoning:\n  forward: {advance: 4.5}\n  backward: {advance: -15}\n")
@@ -212,7 +242,8 @@ def test_config_defaults_are_the_thesis_robot_and_yaml_reads_like_json(tmp_path)
 def test_a_signal_stops_the_robot_before_the_process_ends(trained, tmp_path, signum, status):
     log = tmp_path / "steps.jsonl"
     process = subprocess.Popen([sys.executable, "-m", "tdlab.cli", "drive", str(trained["file"]), "--robot", "sim",
-                                "--rate", "20", "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                "--rate", "20", "--log", str(log), "--config", three_rays(tmp_path)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 3):
@@ -248,15 +279,15 @@ def parts(config, link):
     (RuntimeError("a bug"), "error", 1), (LinkError("port gone"), "link-failure", 5),
     (KeyboardInterrupt(), None, None)])
 def test_every_way_out_sends_the_stop_code_last(trained, tmp_path, failure, outcome, status):
-    config = RobotConfig()
+    config = RobotConfig(THREE_RAYS)
     link = RecordingSim(config, fail_at=7, fail=failure)
     sensors, pose = parts(config, link)
     log = StepLog(str(tmp_path / "steps.jsonl"))
     if outcome is None:  # a BaseException that is not a signal still leaves through the stop
         with pytest.raises(KeyboardInterrupt):
-            drive(trained["policy"], link, sensors, pose, config, rate=1000, log=log)
+            drive(trained["policy"], link, sensors, pose, config, rate=250, log=log)
     else:
-        result = drive(trained["policy"], link, sensors, pose, config, rate=1000, log=log, out=open(os.devnull, "w"))
+        result = drive(trained["policy"], link, sensors, pose, config, rate=250, log=log, out=open(os.devnull, "w"))
         assert (result.name, result.status) == (outcome, status)
         assert summary_of(tmp_path / "steps.jsonl")["outcome"] == outcome
     assert link.codes[-1] == config.stop_code and len(link.codes) == 8
@@ -264,13 +295,13 @@ def test_every_way_out_sends_the_stop_code_last(trained, tmp_path, failure, outc
 
 
 def test_a_whisker_contact_ends_the_drive_as_a_collision(trained, tmp_path):
-    config = RobotConfig({"arena": {"start": [700, 500, 90]}})  # facing left, below the central block
+    config = RobotConfig({"arena": {"start": [700, 500, 90]}, **THREE_RAYS})  # facing left, below the central block
     link = RecordingSim(config)
     link.robot.state[:] = [700, 500, 90]
     sensors, pose = parts(config, link)
     always_forward = runtime.Policy.from_dict(dict(json.loads(trained["file"].read_text()),
                                                    q_table=[[1.0, 0.0, 0.0]] * trained["policy"].n_states))
-    result = drive(always_forward, link, sensors, pose, config, rate=1000)
+    result = drive(always_forward, link, sensors, pose, config, rate=250)
     assert result.name == "collision" and result.status == 3
     assert link.robot.contact and link.codes[-1] == 0
     # 5 px a step from x = 700: the car's left edge (x − 17.5) enters the west wall (x < 5) at step 136.
@@ -323,14 +354,14 @@ def test_framed_i2c_drives_to_the_target_through_bus_errors(trained, tmp_path):
     import smbus2
 
     # Generous timeouts: the bus errors are the faults under test, not a loaded machine's pauses.
-    config = RobotConfig({"link": {"i2c_mode": "framed", "ack_timeout_ms": 400, "watchdog_ms": 5000}})
+    config = RobotConfig({"link": {"i2c_mode": "framed", "ack_timeout_ms": 400, "watchdog_ms": 5000}, **THREE_RAYS})
     robot = EmulatedRobot(watchdog_ms=5000)
     bus = StandInBus(robot, nack={3, 50, 51, 200}, late_reads=2)
     link = I2CLink(bus, 0x04, "framed", config.ack_timeout_ms, config.retries, config.stop_code, smbus=smbus2)
     sensors, pose = parts(config, link)
     log = tmp_path / "steps.jsonl"
-    result = drive(trained["policy"], link, sensors, pose, config, rate=1000, log=StepLog(str(log)))
-    assert result.name == "target" and result.summary["steps"] == len(trained["actions"])
+    result = drive(trained["policy"], link, sensors, pose, config, rate=250, log=StepLog(str(log)))
+    assert result.name == "target-dead-reckoning" and result.summary["steps"] == len(trained["actions"])
     assert link.counters["bus_errors"] == 4 and robot.reached_target and robot.core.code == 0
     # Replies that were not ready yet were read again, not answered by sending the request again.
     assert link.counters["stale_answers"] + link.counters["rejected"] > 2 * len(trained["actions"])
@@ -340,7 +371,8 @@ def test_framed_i2c_drives_to_the_target_through_bus_errors(trained, tmp_path):
 def test_one_byte_i2c_retries_a_bounded_number_of_times_then_stops(trained):
     import smbus2
 
-    config = RobotConfig({"sensors": {"source": "gpio"}})
+    config = RobotConfig({"sensors": {"source": "gpio", "rays": [-60, 0, 60], "gpio": {"ultrasonic": [
+        {"trigger": 23, "echo": 24}, {"trigger": 27, "echo": 22}, {"trigger": 5, "echo": 6}]}}})
     robot = EmulatedRobot()
     bus = StandInBus(robot, nack=set(range(12, 10 ** 6)))  # the bus dies at the 12th transfer
     link = I2CLink(bus, 0x04, "byte", config.ack_timeout_ms, config.retries, config.stop_code, smbus=smbus2)
@@ -357,7 +389,7 @@ def test_one_byte_i2c_retries_a_bounded_number_of_times_then_stops(trained):
             pass
 
     result = drive(trained["policy"], link, ArenaRays(), DeadReckoning(config.start, config.moves), config,
-                   rate=1000)
+                   rate=250)
     assert result.name == "link-failure" and result.status == 5
     # 11 commands went through; the 12th failed 1 + retries times, then the stop was tried 1 + retries times.
     assert bus.calls.count("write_byte") == 11 + 2 * (config.retries + 1)
@@ -484,7 +516,8 @@ def test_a_pose_feed_that_falls_silent_ends_in_a_safe_stop(trained, tmp_path):
     feed = tmp_path / "pose.jsonl"
     feed.write_text('{"x": 700, "y": 500, "heading": 0}\n')  # one pose, then the tracker dies
     config = tmp_path / "robot.json"
-    config.write_text(json.dumps({"pose": {"source": "external", "external": str(feed), "max_age_ms": 30}}))
+    config.write_text(json.dumps({"pose": {"source": "external", "external": str(feed), "max_age_ms": 30},
+                                  **THREE_RAYS}))
     log = tmp_path / "steps.jsonl"
     status = device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "50", "--config", str(config),
                                 "--log", str(log)])
@@ -543,7 +576,7 @@ class SlowPolicy:
 
 
 def test_steps_that_overrun_their_period_are_faults_and_end_the_drive(trained, tmp_path):
-    config = RobotConfig()
+    config = RobotConfig(THREE_RAYS)
     link = RecordingSim(config)
     sensors, pose = parts(config, link)
     log = tmp_path / "steps.jsonl"
@@ -557,10 +590,31 @@ def test_steps_that_overrun_their_period_are_faults_and_end_the_drive(trained, t
 
 
 def test_one_overrun_holds_one_step_and_the_drive_goes_on(trained, tmp_path):
-    config = RobotConfig()
+    config = RobotConfig(THREE_RAYS)
     link = RecordingSim(config)
     sensors, pose = parts(config, link)
     result = drive(SlowPolicy(trained["policy"], 0.06, slow={2}), link, sensors, pose, config, rate=50, steps=5)
     assert result.name == "steps" and result.summary["faults"] == 1
     assert result.summary["fault_kinds"] == {"overrun": 1}
     assert link.codes[1] == config.hold_code and link.codes[2] != config.hold_code
+
+
+# ----------------------------------------------------------------------------- how the drive knows it arrived
+
+
+def test_only_an_external_pose_confirms_the_target_dead_reckoning_does_not(trained, tmp_path):
+    config = RobotConfig(THREE_RAYS)
+    feed = tmp_path / "pose.jsonl"
+    feed.write_text('{"x": 60, "y": 60, "heading": 0}\n')  # a tracker sees the robot inside the target zone
+    link = RecordingSim(config)
+    sensors, _ = parts(config, link)
+    seen = drive(trained["policy"], link, sensors, ExternalPose(str(feed), max_age_ms=60000), config, rate=250)
+    assert (seen.name, seen.status) == ("target", 0) and seen.summary["pose_source"] == "external"
+    assert link.codes == [config.stop_code]  # arrived before any motion; the stop is still sent
+    link = RecordingSim(config)
+    sensors, _ = parts(config, link)
+    reckoned = drive(trained["policy"], link, sensors, DeadReckoning([60, 60, 0], config.moves), config, rate=250)
+    assert (reckoned.name, reckoned.status) == ("target-dead-reckoning", 9)
+    assert reckoned.detail.startswith("target reached by dead reckoning (unconfirmed)")
+    assert reckoned.summary["pose_source"] == "dead_reckoning" and link.codes == [config.stop_code]
+    assert not link.robot.reached_target  # the emulated car is still at its start: the claim was only a claim

@@ -963,6 +963,15 @@ class Policy:
             self.kind, self.agent, self.study, self.env_id, size, self.n_actions)
 
 
+USAGE = """usage: python runtime.py POLICY.json V1 V2 ...
+       python runtime.py drive POLICY.json --robot ROBOT [--config ROBOT.json] [--steps N] [--rate HZ] [--log F]
+
+  POLICY.json V1 V2 ...   print the greedy action's index and name for the observation V1 V2 ...
+  drive                   drive a robot with the policy (the device/ folder beside this file; ROBOT is
+                          serial:PORT[@BAUD] or i2c:BUS[:ADDRESS]; sim needs tdlab installed);
+                          python runtime.py drive --help lists every option and exit status"""
+
+
 def drive(argv) -> int:
     """``python runtime.py drive POLICY.json --robot ROBOT ...``: drive a robot (the ``device`` package beside this file).
 
@@ -995,7 +1004,7 @@ def main(argv=None) -> int:
     if args and args[0] == "drive":
         return drive(args[1:])
     if not args or args[0] in ("-h", "--help"):
-        print("usage: python runtime.py POLICY.json V1 V2 ...  (prints the greedy action's index and name)")
+        print(USAGE, file=sys.stdout if args else sys.stderr)
         return 0 if args else 2
     try:
         policy = Policy.load(args[0])

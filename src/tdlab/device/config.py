@@ -6,7 +6,8 @@ on the thesis arena.  Units: arena units (the policy's px), degrees, ms.
 
     arena:
       start: [700, 500, 0]        # x, y, heading (degrees, 0 = up, + = left) where the robot starts
-      target: [10, 10, 190, 190]  # the target zone [x, y, width, height]: reaching it ends the drive (exit 0)
+      target: [10, 10, 190, 190]  # the target zone [x, y, width, height]: reaching it ends the drive (exit 0, or 9
+                                  # when only dead reckoning says so)
       target_point: [60, 60]      # what the policy's distance and angle inputs refer to
       car: [35, 35]               # the robot's footprint (width, height) for the arrival test
     motion:
@@ -23,14 +24,17 @@ on the thesis arena.  Units: arena units (the policy's px), degrees, ms.
       external: /tmp/tdlab-pose   # the pipe (FIFO) or file for source: external
       max_age_ms: null            # an external pose older than this is a fault (default: the loop period)
     sensors:
-      source: link                # link: readings in the READINGS frames; gpio: HC-SR04s and whiskers on the Pi
-      rays: [-60, 0, 60]          # sensor angles (degrees, + = left), one per policy ray, in the policy's order
+      source: auto                # gpio with one-byte I2C (no replies), link otherwise; or link, gpio
+                                  # link: readings in the READINGS frames; gpio: HC-SR04s and whiskers on the Pi
+      rays: [-90, -45, 0, 45, 90] # sensor angles (degrees, + = left), one per policy ray, in the policy's order
+                                  # (the thesis robot's five sensors, right to left; preset robot-thesis-hardware)
       ray_range: 300              # the policy's ray range; nearer than the sensor's limit but farther reads as this
       units_per_metre: 100        # arena units per metre of floor
       max_age_ms: null            # a reading older than this is a fault (default: the loop period)
       max_faults: 3               # this many faulty steps in a row end the drive with a safe stop (exit 6)
-      gpio:
-        ultrasonic: [{trigger: 23, echo: 24}, {trigger: 27, echo: 22}, {trigger: 5, echo: 6}]
+      gpio:                       # one {trigger, echo} per ray, in the rays' order (BCM pin numbers)
+        ultrasonic: [{trigger: 23, echo: 24}, {trigger: 25, echo: 16}, {trigger: 27, echo: 22},
+                     {trigger: 5, echo: 6}, {trigger: 13, echo: 19}]
         max_distance_m: 4.0       # farther than this = no echo (a fault)
         whiskers: [17, 26]        # BCM pins of the whisker contacts (closed = pressed, to ground)
     link:
@@ -49,7 +53,9 @@ import math
 import os
 
 POSE_SOURCES = ("dead_reckoning", "external")
-SENSOR_SOURCES = ("link", "gpio")
+SENSOR_SOURCES = ("auto", "link", "gpio")
+#: The thesis robot's five ultrasonic sensors (degrees, + = left), right to left: what its hardware measures.
+THESIS_HARDWARE_RAYS = [-90.0, -45.0, 0.0, 45.0, 90.0]
 I2C_MODES = ("byte", "framed")
 
 
@@ -65,10 +71,11 @@ def _defaults() -> dict:
         "dead_reckoning": {"forward": {"advance": 5.0, "turn": 0.0}, "left": {"advance": 5.0, "turn": 10.0},
                            "right": {"advance": 5.0, "turn": -10.0}},
         "pose": {"source": "dead_reckoning", "external": None, "max_age_ms": None},
-        "sensors": {"source": "link", "rays": [-60.0, 0.0, 60.0], "ray_range": 300.0, "units_per_metre": 100.0,
-                    "max_age_ms": None, "max_faults": 3,
-                    "gpio": {"ultrasonic": [{"trigger": 23, "echo": 24}, {"trigger": 27, "echo": 22},
-                                            {"trigger": 5, "echo": 6}],
+        "sensors": {"source": "auto", "rays": list(THESIS_HARDWARE_RAYS), "ray_range": 300.0,
+                    "units_per_metre": 100.0, "max_age_ms": None, "max_faults": 3,
+                    "gpio": {"ultrasonic": [{"trigger": 23, "echo": 24}, {"trigger": 25, "echo": 16},
+                                            {"trigger": 27, "echo": 22}, {"trigger": 5, "echo": 6},
+                                            {"trigger": 13, "echo": 19}],
                              "max_distance_m": 4.0, "whiskers": [17, 26]}},
         "link": {"ack_timeout_ms": 50, "retries": 3, "watchdog_ms": 500, "ttl_ms": None, "i2c_mode": "byte",
                  "startup_ms": 3000},
@@ -217,17 +224,7 @@ class RobotConfig:
         self.whisker_pins = [_integer(v, "config.sensors.gpio.whiskers[{}]".format(i), 0, 53)
                              for i, v in enumerate(whiskers)]
         if self.sensor_source == "gpio":
-            if len(self.ultrasonic) != len(self.rays):
-                raise ConfigError("config.sensors.gpio.ultrasonic: {} sensors for {} rays (sensors.rays); give one "
-                                  "{{trigger, echo}} per ray".format(len(self.ultrasonic), len(self.rays)))
-            pins = [p for pair in self.ultrasonic for p in pair] + self.whisker_pins
-            for pin in pins:
-                if pins.count(pin) > 1:
-                    raise ConfigError("config.sensors.gpio: pin {} is used twice".format(pin))
-            if self.ray_range * 1000.0 / self.units_per_metre > self.max_distance_m * 1000.0:
-                raise ConfigError("config.sensors.gpio.max_distance_m: {} m is nearer than the policy's ray range "
-                                  "({} units = {} m)".format(self.max_distance_m, self.ray_range,
-                                                             self.ray_range / self.units_per_metre))
+            self._check_gpio()
 
         k = merged["link"]
         self.ack_timeout_ms = _number(k["ack_timeout_ms"], "config.link.ack_timeout_ms", positive=True)
@@ -243,12 +240,43 @@ class RobotConfig:
         self.i2c_mode = _choice(k["i2c_mode"], "config.link.i2c_mode", I2C_MODES)
         self.startup_ms = _number(k["startup_ms"], "config.link.startup_ms", minimum=0)
 
+    def _check_gpio(self) -> None:
+        """Refuse GPIO sensors that cannot measure the policy's rays (count, pins used twice, range)."""
+        if len(self.ultrasonic) != len(self.rays):
+            raise ConfigError("config.sensors.gpio.ultrasonic: {} sensors for {} rays (sensors.rays); give one "
+                              "{{trigger, echo}} per ray".format(len(self.ultrasonic), len(self.rays)))
+        pins = [p for pair in self.ultrasonic for p in pair] + self.whisker_pins
+        for pin in pins:
+            if pins.count(pin) > 1:
+                raise ConfigError("config.sensors.gpio: pin {} is used twice".format(pin))
+        if self.ray_range * 1000.0 / self.units_per_metre > self.max_distance_m * 1000.0:
+            raise ConfigError("config.sensors.gpio.max_distance_m: {} m is nearer than the policy's ray range "
+                              "({} units = {} m)".format(self.max_distance_m, self.ray_range,
+                                                         self.ray_range / self.units_per_metre))
+
+    def resolve_sensors(self, robot_kind: str) -> str:
+        """Fix ``sensor_source`` for the link ``robot_kind`` (sim, serial, i2c) and check it; returns it.
+
+        ``auto`` (the default) is what the thesis robot does: with the one-byte
+        I²C link, which has no replies, the sensors are on the Pi's GPIO; over
+        any other link the robot sends its readings.  An explicit ``link`` or
+        ``gpio`` stays as given.
+        """
+        if self.sensor_source == "auto":
+            byte_i2c = robot_kind == "i2c" and self.i2c_mode == "byte"
+            self.sensor_source = "gpio" if byte_i2c else "link"
+            if self.sensor_source == "gpio":
+                self._check_gpio()
+        return self.sensor_source
+
     def check_policy(self, policy) -> None:
         """Refuse a configuration that does not fit the policy (rays, action names)."""
         n_rays = policy.obs_dim - 2
         if n_rays != len(self.rays):
-            raise ConfigError("config.sensors.rays: {} rays, but the policy observes {} ({})".format(
-                len(self.rays), n_rays, ", ".join(policy.observation_names)))
+            hint = (" (the default is the thesis robot's five sensors; a policy of robot-collision-avoidance "
+                    "needs sensors.rays: [-60, 0, 60])" if self.rays == THESIS_HARDWARE_RAYS else "")
+            raise ConfigError("config.sensors.rays: {} rays, but the policy observes {} rays{}; give the angles "
+                              "it was trained with".format(len(self.rays), n_rays, hint))
         for name in policy.action_names:
             if name not in self.codes:
                 raise ConfigError("config.motion.codes: no command byte for the policy's action {!r} (known: {})"

@@ -7,7 +7,9 @@ drive …`` (see :func:`main` for every option).
 One step, every ``1 / rate`` seconds:
 
 1. the pose (dead reckoning or the external feed); inside the target zone →
-   the drive ends, *target reached*;
+   the drive ends: *target reached* when an external pose says so, *target
+   reached by dead reckoning (unconfirmed)* when only the integrated commands
+   do (nothing the robot senses confirms it, so it has its own exit status);
 2. the readings (rays and whiskers); a closed whisker → *collision*;
 3. a step with a faulty reading or pose does not act on it: it sends the hold
    code (5, "nothing": the robot stands still and its watchdog stays fed), and
@@ -27,10 +29,12 @@ Every way out (the target, a collision, ``--steps``, a link failure, repeated
 faults, SIGINT/SIGTERM, any exception) sends the stop code before the process
 ends; the firmware's watchdog stops the robot if the computer itself dies.
 
-Exit status (:data:`EXIT_STATUS`): 0 target reached, 1 internal error, 2 bad
-input, 3 collision (a whisker closed), 4 ``--steps`` used up, 5 link failure,
-6 repeated sensor faults, 7 pose lost (repeated pose faults), 8 repeated
-overruns (steps slower than their period), 130 SIGINT, 143 SIGTERM.
+Exit status (:data:`EXIT_STATUS`): 0 target reached (an external pose), 1
+internal error, 2 bad input, 3 collision (a whisker closed), 4 ``--steps`` used
+up, 5 link failure, 6 repeated sensor faults, 7 pose lost (repeated pose
+faults), 8 repeated overruns (steps slower than their period), 9 target reached
+by dead reckoning (unconfirmed), 130 SIGINT, 143 SIGTERM.  A start that is
+refused (2) or whose link fails before the first step (5) writes no log file.
 """
 
 from __future__ import annotations
@@ -47,13 +51,18 @@ from .config import ConfigError, load_config
 from .links import I2CLink, LinkError, MissingPackage, SerialLink, SimLink, parse_robot
 from .pose import DeadReckoning, ExternalPose, PoseError, arrived, observation
 from .sensors import GpioSensors, LinkSensors
-from .steplog import StepLog
+from .steplog import StepLog, check_new
 
-TARGET, ERROR, BAD_INPUT, COLLISION, STEPS, LINK, SENSORS, POSE, OVERRUNS = 0, 1, 2, 3, 4, 5, 6, 7, 8
+TARGET, ERROR, BAD_INPUT, COLLISION, STEPS, LINK, SENSORS, POSE, OVERRUNS, DEAD_RECKONED = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
 SIGINT_STATUS, SIGTERM_STATUS = 128 + signal.SIGINT, 128 + signal.SIGTERM
 EXIT_STATUS = {"target": TARGET, "error": ERROR, "bad-input": BAD_INPUT, "collision": COLLISION,
                "steps": STEPS, "link-failure": LINK, "sensor-faults": SENSORS, "pose-lost": POSE, "overruns": OVERRUNS,
-               "sigint": SIGINT_STATUS, "sigterm": SIGTERM_STATUS}
+               "target-dead-reckoning": DEAD_RECKONED, "sigint": SIGINT_STATUS, "sigterm": SIGTERM_STATUS}
+#: The exit statuses as ``--help`` and the docs list them.
+EXIT_STATUS_TEXT = ("0 target reached (an external pose says so), 1 internal error, 2 bad input (nothing started, no "
+                    "file written), 3 collision, 4 --steps used up, 5 link failure, 6 repeated sensor faults, 7 pose "
+                    "lost, 8 repeated overruns, 9 target reached by dead reckoning (unconfirmed), 130 SIGINT, "
+                    "143 SIGTERM")
 DEFAULT_STEPS = 1000
 
 
@@ -128,8 +137,8 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
                 faults.append(("pose", str(exc)))
                 record["pose"] = None
             if where is not None and arrived(where, config.car, config.target):
-                outcome = Outcome("target", "the pose ({:.1f}, {:.1f}) is inside the target zone".format(*where[:2]))
-                log.write(dict(record, event="target"))
+                outcome = _arrival(pose, where)
+                log.write(dict(record, event=outcome.name))
                 break
             sensed = sensors.read()
             last_answer = read_at = time.monotonic()
@@ -210,6 +219,7 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
         "rate_hz": rate, "ttl_ms": ttl_ms, "started_at": round(started_at, 3), "duration_s": round(ended - started, 3),
         "since_last_answer_ms": round((ended - last_answer) * 1000.0, 3),
         "stop_sent": True, "stop_acknowledged": stop_acknowledged,
+        "pose_source": pose.source,
         "pose": [round(v, 6) for v in pose.current()] if pose.source == "dead_reckoning" else None,
         "link": dict(link.counters, kind=link.name),
         "robot_rejected": getattr(sensors, "robot_rejected", None),
@@ -218,6 +228,24 @@ def drive(policy, link, sensors, pose, config, steps: int = DEFAULT_STEPS, rate:
     outcome.summary = summary
     log.write({"summary": summary})
     return outcome
+
+
+def _arrival(pose, where) -> Outcome:
+    """The outcome of a pose inside the target zone, saying how it is known.
+
+    Only a pose measured from outside (``pose.source: external``) confirms the
+    arrival.  A dead-reckoned pose is the sum of the commanded motions: wheel
+    slip, a motion the robot cut short, or a command it never ran (a forged or
+    replayed frame, a reset) all leave it somewhere else, and no sensor of the
+    robot sees the target, so that arrival is reported as unconfirmed, with its
+    own exit status.
+    """
+    if getattr(pose, "source", None) == "external":
+        return Outcome("target", "target reached: the external pose ({:.1f}, {:.1f}) is inside the target zone"
+                       .format(*where[:2]))
+    return Outcome("target-dead-reckoning", "target reached by dead reckoning (unconfirmed): the dead-reckoned pose "
+                   "({:.1f}, {:.1f}) is inside the target zone; nothing the robot senses confirms it"
+                   .format(*where[:2]))
 
 
 def _in_main_thread() -> bool:
@@ -232,18 +260,20 @@ def _in_main_thread() -> bool:
 def build_parser(prog: str = "runtime.py drive") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=prog, description="Drive a robot with an exported tdlab policy (fail-safe; see docs/robot-hardware.md).",
-        epilog="exit status: 0 target reached, 1 internal error, 2 bad input, 3 collision, 4 --steps used up, "
-               "5 link failure, 6 repeated sensor faults, 7 pose lost, 8 repeated overruns, 130 SIGINT, 143 SIGTERM")
+        epilog="exit status: " + EXIT_STATUS_TEXT)
     parser.add_argument("policy", help="a policy file written by `tdlab export`")
     parser.add_argument("--robot", required=True,
-                        help="sim (the tdlab arena, in this process), serial:PORT[@BAUD] (default 115200), or "
+                        help="sim (the tdlab arena, in this process: needs tdlab installed, so not on a Pi that has "
+                             "only runtime.py and device/), serial:PORT[@BAUD] (default 115200), or "
                              "i2c:BUS[:ADDRESS] (default address 0x04)")
-    parser.add_argument("--config", help="the robot's configuration, .json or .yaml (default: the thesis robot)")
+    parser.add_argument("--config", help="the robot's configuration, .json or .yaml (default: the thesis robot: "
+                                         "5 rays at -90, -45, 0, 45, 90 degrees; examples/robot/)")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS,
                         help="stop after this many steps (default {})".format(DEFAULT_STEPS))
     parser.add_argument("--rate", type=float, default=None,
                         help="steps per second (default 1000 / motion.motion_ms: one motion per step)")
-    parser.add_argument("--log", help="write one JSON line per step, then a summary line, to this new file")
+    parser.add_argument("--log", help="write one JSON line per step, then a summary line, to this new file "
+                                      "(created when the drive starts: a refused start writes nothing)")
     parser.add_argument("--map", help="sim only: a tdlab arena map file (default the thesis arena)")
     return parser
 
@@ -299,15 +329,17 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
             raise ConfigError("--map: only the sim robot has a map (got --robot {})".format(args.robot))
         if args.map is not None and not os.path.isfile(args.map):
             raise ConfigError("--map {}: no map file there".format(args.map))
+        config.resolve_sensors(kind)
         if kind == "i2c" and config.i2c_mode == "byte" and config.sensor_source == "link":
             raise ConfigError("config.sensors.source: link needs readings from the robot, which the one-byte I2C "
-                              "mode cannot send; use sensors.source: gpio or link.i2c_mode: framed")
+                              "mode cannot send; use sensors.source: gpio (or auto) or link.i2c_mode: framed")
         if kind == "i2c" and config.sensor_source == "link" and len(config.rays) > frames.MAX_I2C_RAYS:
-            raise ConfigError("config.sensors.rays: an I2C reply holds at most {} rays (got {})".format(
-                frames.MAX_I2C_RAYS, len(config.rays)))
+            raise ConfigError("config.sensors.rays: an I2C reply holds at most {} rays (got {}); put the sensors "
+                              "on the Pi (sensors.source: gpio) or use the serial link".format(
+                                  frames.MAX_I2C_RAYS, len(config.rays)))
         if kind == "sim" and config.sensor_source != "link":
             raise ConfigError("config.sensors.source: the sim robot reports its rays over the link (got gpio)")
-        log = StepLog(args.log)
+        check_new(args.log)  # refused now; the file itself is created when the drive starts
         if kind == "sim":
             link = SimLink(config, map_file=args.map)
         elif kind == "serial":
@@ -332,12 +364,15 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         print("error: {}".format(exc), file=sys.stderr)
         return BAD_INPUT
     except LinkError as exc:
-        if log is not None:
-            log.write({"summary": {"steps": 0, "outcome": "link-failure", "exit_status": LINK, "detail": str(exc),
-                                   "stop_sent": link is not None}})
+        _close_all(sensors, pose, link, log)
+        print("error: {} (nothing was driven{})".format(exc, "; no log written" if args.log else ""), file=sys.stderr)
+        return LINK
+    try:
+        log = StepLog(args.log)
+    except ValueError as exc:  # created since it was checked
         _close_all(sensors, pose, link, log)
         print("error: {}".format(exc), file=sys.stderr)
-        return LINK
+        return BAD_INPUT
     try:
         outcome = drive(policy, link, sensors, pose, config, steps=args.steps, rate=rate, log=log)
     finally:

@@ -10,13 +10,30 @@ Each step line::
 ``action`` are null on a faulty step, whose ``code`` is the hold code.)  The
 last line is ``{"summary": {"steps": …, "outcome": …, "exit_status": …,
 "faults": …, "mean_period_ms": …, "started_at": <Unix time>, …}}``.  A log file that exists is refused
-before the drive starts; nothing is overwritten.
+before the drive starts (:func:`check_new`); nothing is overwritten, and the file is created only when the
+drive starts, so a refused start leaves no file behind (a retry with the same name is not refused).
 """
 
 from __future__ import annotations
 
 import json
 import os
+
+
+def check_new(path) -> None:
+    """Refuse, before anything starts, a log ``path`` that exists or cannot be created (ValueError naming it).
+
+    Nothing is created here: :class:`StepLog` creates the file (``O_EXCL``) when the drive starts.
+    """
+    if path is None:
+        return
+    if os.path.lexists(path):
+        raise ValueError("--log {}: the file exists; choose another name".format(path))
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError("--log {}: cannot create it (no folder {})".format(path, folder))
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError("--log {}: cannot create it (the folder {} is not writable)".format(path, folder))
 
 
 class StepLog:
