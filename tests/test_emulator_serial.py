@@ -87,9 +87,14 @@ def run_drive(policy, device, log, *options) -> int:
 
 
 def patient_config(tmp_path, ack_timeout_ms=110, retries=3):
-    """Longer answer timeouts than the default (still inside the 500 ms watchdog), for a loaded test machine."""
+    """Longer answer timeouts than the default (still inside the 500 ms watchdog), for a loaded test machine.
+
+    With the preset's 3 rays (the default configuration is the thesis robot's 5 sensors; the emulator's default
+    rays are the preset's).
+    """
     path = tmp_path / "robot.json"
-    path.write_text(json.dumps({"link": {"ack_timeout_ms": ack_timeout_ms, "retries": retries}}))
+    path.write_text(json.dumps({"link": {"ack_timeout_ms": ack_timeout_ms, "retries": retries},
+                                "sensors": {"rays": [-60, 0, 60]}}))
     return str(path)
 
 
@@ -103,11 +108,12 @@ def test_the_trained_policy_drives_the_emulated_robot_to_the_target(trained, tmp
                                 capture_output=True, text=True, timeout=600)
     finally:
         events = emulator.stop()
-    assert result.returncode == 0, result.stderr
+    # Only dead reckoning says the car arrived: the drive reports it unconfirmed, with its own status.
+    assert result.returncode == device_drive.EXIT_STATUS["target-dead-reckoning"], result.stderr
     steps, summary = read_log(log)
     # The same agent, the same path: every action of tdlab's greedy test, in order, then the target.
     assert [s["action"] for s in steps] == trained["actions"]
-    assert summary["outcome"] == "target" and summary["steps"] == len(trained["actions"])
+    assert summary["outcome"] == "target-dead-reckoning" and summary["steps"] == len(trained["actions"])
     assert summary["faults"] == 0 and summary["stop_acknowledged"]
     # The emulator ran each command once, moved its car into the target zone, and got the stop last.
     commands = [e for e in events if e["event"] == "command"]
@@ -124,7 +130,8 @@ def test_a_silent_robot_ends_the_drive_within_one_watchdog_period(trained, tmp_p
     emulator = Emulator(tmp_path, "--fault", "silent-after:20")
     try:
         log = tmp_path / "steps.jsonl"
-        status = run_drive(trained["policy"], emulator.device, log, "--rate", "100")
+        status = run_drive(trained["policy"], emulator.device, log, "--rate", "100", "--config",
+                           patient_config(tmp_path, ack_timeout_ms=50))
         time.sleep(1.0)  # the emulator's watchdog: 500 ms after the last command it received
     finally:
         events = emulator.stop()
@@ -166,7 +173,8 @@ def test_corrupted_frames_are_refused_counted_and_never_acted_on(trained, tmp_pa
     executed = [e for e in events if e["event"] == "command" and e["status"] != "duplicate"]
     assert len({e["seq"] for e in executed}) == len(executed)
     assert [e["code"] for e in executed] == [s["code"] for s in steps] + [0]
-    assert status == 0 and [s["action"] for s in steps] == trained["actions"]
+    assert status == device_drive.EXIT_STATUS["target-dead-reckoning"]
+    assert [s["action"] for s in steps] == trained["actions"]
 
 
 def test_a_stuck_sensor_ends_in_a_safe_stop(trained, tmp_path):
