@@ -229,3 +229,18 @@ def test_the_pi_copy_drives_over_serial_under_every_claimed_python(which, hardwa
     assert result.returncode == device_drive.STEPS, result.stderr
     steps, summary = read_log(robot / "steps.jsonl")
     assert [s["action"] for s in steps] == hardware["actions"][:5] and summary["stop_acknowledged"]
+
+
+def test_every_exit_status_is_documented_where_the_others_are():
+    """docs/robot-hardware.md's table, the drive's --help and its docstring list the same statuses."""
+    text = (ROOT / "docs" / "robot-hardware.md").read_text(encoding="utf-8")
+    table = text[text.index("| exit status | ending |"):]
+    table = table[:table.index("\n\n")]
+    documented = set()
+    for row in table.splitlines()[2:]:
+        documented.update(int(v) for v in row.split("|")[1].split("/"))
+    assert documented == set(device_drive.EXIT_STATUS.values())
+    assert "| 9 | target reached by dead reckoning (unconfirmed)" in table
+    for status in device_drive.EXIT_STATUS.values():
+        assert "{} ".format(status) in device_drive.EXIT_STATUS_TEXT
+        assert "{} ".format(status) in " ".join(device_drive.__doc__.split())
