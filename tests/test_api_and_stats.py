@@ -1,5 +1,7 @@
 """The Python API, the run folder round trip, overrides, and the statistics."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -55,3 +57,33 @@ def test_iqm_and_bootstrap_ci():
     assert np.allclose(half_width, 1.96 * 2.0 / np.sqrt(30), rtol=0.35)
     assert summarize([5.0, 5.0, 5.0]) == {"mean": 5.0, "ci_low": 5.0, "ci_high": 5.0, "iqm": 5.0}
     assert summarize([3.0, np.nan, 5.0])["mean"] == 4.0
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 8, 10, 31, 64, 65, 200])
+def test_the_summarys_iqm_and_interval_are_scipys(n):
+    """IQM is scipy's trim_mean to the bit; the summary's interval is scipy's bootstrap up to rounding."""
+    from scipy import stats
+
+    values = np.random.default_rng(n).normal(0.0, 50.0, size=n)
+    assert iqm(values) == float(stats.trim_mean(values, 0.25))
+    summary = summarize(values)
+    low, high = bootstrap_ci(values[:, None])
+    assert summary["ci_low"] == pytest.approx(low[0], rel=1e-12, abs=1e-12)
+    assert summary["ci_high"] == pytest.approx(high[0], rel=1e-12, abs=1e-12)
+
+
+def test_a_run_and_its_summary_never_import_scipy_stats(tmp_path):
+    """scipy.stats costs a second and a half of CPU: neither a run nor its summary table loads it."""
+    import subprocess
+    import sys
+
+    check = ("import sys, tdlab; from tests_conftest import study; tdlab.run(study, out=sys.argv[1], plots=False); "
+             "print('scipy.stats' in sys.modules)")
+    (tmp_path / "tests_conftest.py").write_text(
+        "import sys\nsys.path.insert(0, %r)\nfrom conftest import tiny_linear_study\n"
+        "study = tiny_linear_study(episodes=3, seeds=2, test_episodes=1)\n" % str(Path(__file__).parent))
+    done = subprocess.run([sys.executable, "-c", check, str(tmp_path / "run")], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "run" / "summary.csv").is_file()

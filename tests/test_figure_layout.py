@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import tdlab
-from tdlab.plots import bands, learning_curves, windowed
+from tdlab.plots import learning_curves, windowed
+from tdlab.results import bootstrap as bands
 from tdlab.plots.titles import changes, run_title
 from tdlab.results.stats import bootstrap_ci
 from conftest import tiny_linear_study

@@ -13,11 +13,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.bands import band
+from tdlab.results.bootstrap import band
 from tdlab.plots.layout import Margins, grid_lines, panel_grid, share_limits, text_width
 from tdlab.plots.layout import title as panel_title
 from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, drawable, facet_keys, plt, save, short
-from tdlab.results.stats import bootstrap_ci
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
 
@@ -35,28 +34,6 @@ def curve(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int))
     low, high = band(smooth[:, idx])
     return idx, smooth[:, idx].mean(axis=0), low, high
-
-
-#: Largest resample array one bootstrap call may build (resamples × seeds × columns × 8 bytes).
-BOOTSTRAP_BYTES = 256 * 2**20
-
-
-def chunked_bootstrap_ci(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`bootstrap_ci` over the columns of ``samples`` (seeds × points), a few columns per call when large.
-
-    scipy builds every resample at once (2,000 × seeds × points), which for
-    10,000 seeds × 300 points is 45 GiB; columns are independent, so the
-    intervals are computed a chunk of columns at a time.  Small inputs are one
-    call, exactly as before.
-    """
-    from tdlab.results.stats import N_RESAMPLES
-
-    per_column = N_RESAMPLES * samples.shape[0] * 8
-    step = max(1, BOOTSTRAP_BYTES // max(1, per_column))
-    if step >= samples.shape[1]:
-        return bootstrap_ci(samples)
-    parts = [bootstrap_ci(samples[:, k:k + step]) for k in range(0, samples.shape[1], step)]
-    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
 def _varying(agents: pd.DataFrame, keys: list[str]) -> dict[str, list]:

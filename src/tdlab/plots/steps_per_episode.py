@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.bands import band
+from tdlab.results.bootstrap import band
 from tdlab.plots.style import BAND, caption, plt, save
 
 

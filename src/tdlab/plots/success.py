@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.bands import band
+from tdlab.results.bootstrap import band
 from tdlab.plots.style import BAND, NoData, caption, plt, save
 
 MAX_POINTS = 300

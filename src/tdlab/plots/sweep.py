@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.bands import band
+from tdlab.results.bootstrap import band
 from tdlab.plots.style import BAND, NoData, caption, drawable, plt, save, short
 
 #: The episode ranges the figure can summarise: hint name → (words, line style, marker).

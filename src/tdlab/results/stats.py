@@ -2,8 +2,11 @@
 
 Seeds are the unit of replication: every statistic here takes one number per
 seed (e.g. an agent's mean return over its last episodes).  Confidence
-intervals are percentile bootstrap intervals (scipy.stats.bootstrap) with a
-fixed random state, so the same data always gives the same interval.
+intervals are percentile bootstrap intervals with a fixed random state, so the
+same data always gives the same interval: :func:`bootstrap_ci` is scipy's
+``bootstrap`` (the reference), and the summary uses its numpy equivalent,
+:func:`tdlab.results.bootstrap.band` (the same resamples and percentiles),
+so that a run never imports ``scipy.stats`` (a second and a half of CPU).
 """
 
 from __future__ import annotations
@@ -21,9 +24,10 @@ def iqm(values) -> float:
     values = values[np.isfinite(values)]
     if values.size == 0:
         return float("nan")
-    from scipy import stats  # imported when needed: scipy.stats costs half a second of every start-up
-
-    return float(stats.trim_mean(values, 0.25))
+    # scipy.stats.trim_mean(values, 0.25), its steps: cut int(n/4) from each end, mean of the rest.
+    cut = int(0.25 * values.size)
+    kept = np.partition(values, (cut, values.size - cut - 1))[cut:values.size - cut]
+    return float(np.mean(kept))
 
 
 def bootstrap_ci(samples: np.ndarray, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES):
@@ -55,5 +59,7 @@ def summarize(values) -> dict[str, float]:
     values = values[np.isfinite(values)]
     if values.size == 0:
         return {"mean": float("nan"), "ci_low": float("nan"), "ci_high": float("nan"), "iqm": float("nan")}
-    low, high = bootstrap_ci(values[:, None])
+    from tdlab.results.bootstrap import band
+
+    low, high = band(values[:, None])
     return {"mean": float(values.mean()), "ci_low": float(low[0]), "ci_high": float(high[0]), "iqm": iqm(values)}

@@ -1,7 +1,11 @@
-"""The figures' bands: :func:`tdlab.results.stats.bootstrap_ci`'s interval, computed with numpy alone.
+"""The percentile bootstrap interval of the mean over seeds, computed with numpy alone.
 
-A figure asks for the 95% percentile bootstrap interval of the mean over
-seeds at hundreds of points per line, for dozens of lines.  scipy's
+It is :func:`tdlab.results.stats.bootstrap_ci`'s interval (scipy's
+``bootstrap``, percentile method), which stays the reference.  The summary
+table asks for it once per configuration and column, and importing
+``scipy.stats`` costs a second and a half of CPU, more than the rest of a
+run's start-up; a figure asks for it at hundreds of points per line, for
+dozens of lines.  scipy's
 ``bootstrap`` gathers every resample (2,000 × seeds × points values) and
 costs about a second per figure of a 36-configuration study, and importing
 ``scipy.stats`` costs another second of every ``tdlab plot``.  The same
@@ -10,7 +14,8 @@ same interval as a product of two small matrices: each resample's mean is its co
 seed times the seeds' values, divided by the number of seeds; the percentiles
 are numpy's linear quantiles, as scipy's.  The bounds equal
 ``bootstrap_ci``'s up to floating-point rounding (tests/test_figure_layout.py
-compares them); ``summary.csv`` keeps using ``bootstrap_ci`` itself.
+compares them), so ``summary.csv``, the run's summary line and every band of
+a figure are one computation.
 """
 
 from __future__ import annotations
@@ -46,8 +51,6 @@ def band(samples: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.ndarra
     if n_seeds < 2:
         return mean.copy(), mean.copy()
     if N_RESAMPLES * n_seeds > MAX_COUNTS:
-        from tdlab.plots.learning_curves import chunked_bootstrap_ci
-
         return chunked_bootstrap_ci(samples)
     counts = resample_counts(n_seeds).astype(float)
     if n_seeds <= SMALL_PRODUCT_SEEDS:  # einsum, not @: BLAS's threads would spin on a busy machine for so little
@@ -96,3 +99,25 @@ def linear_quantiles(values: np.ndarray, quantiles: tuple[float, ...], overwrite
         diff = c - a
         out.append(c - diff * (1 - t) if t >= 0.5 else a + diff * t)
     return out
+
+
+#: Largest resample array one call of scipy's bootstrap may build (resamples × seeds × columns × 8 bytes).
+BOOTSTRAP_BYTES = 256 * 2**20
+
+
+def chunked_bootstrap_ci(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~tdlab.results.stats.bootstrap_ci` over the columns of ``samples`` (seeds × points), in chunks.
+
+    For more seeds than :data:`MAX_COUNTS` allows.  scipy builds every resample
+    at once (2,000 × seeds × points), which for 10,000 seeds × 300 points is
+    45 GiB; columns are independent, so the intervals are computed a chunk of
+    columns at a time.  Small inputs are one call.
+    """
+    from tdlab.results.stats import bootstrap_ci
+
+    per_column = N_RESAMPLES * samples.shape[0] * 8
+    step = max(1, BOOTSTRAP_BYTES // max(1, per_column))
+    if step >= samples.shape[1]:
+        return bootstrap_ci(samples)
+    parts = [bootstrap_ci(samples[:, k:k + step]) for k in range(0, samples.shape[1], step)]
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
