@@ -32,8 +32,21 @@ from tdlab.excerpt import printable  # user text (labels, names) reaches the ter
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Value-based RL studies (tabular and linear Q-learning) run as compiled populations.")
-console = Console(stderr=True, soft_wrap=True)
-out = Console()
+console = Console(stderr=True, soft_wrap=True)  # messages and the progress bar
+out = Console()  # results: tables, summary lines, paths
+
+
+@app.callback()
+def _fresh_consoles() -> None:
+    """Each invocation gets its own consoles, sized by the environment it runs in.
+
+    rich reads ``COLUMNS`` when a console is made; a process that runs several
+    commands (tdlab from Python, the tests) would otherwise keep the width of
+    the environment it was imported in.
+    """
+    global console, out
+    console = Console(stderr=True, soft_wrap=True)
+    out = Console()
 
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 1
