@@ -7,6 +7,18 @@ import copy
 import pytest
 
 
+def pytest_collection_modifyitems(config, items):
+    """Every test of a real Ray cluster (the ``ray_instance`` fixture) is CI's (marker ``ci``, see pyproject.toml).
+
+    Ray's start and its workers' imports cost more than the rest of such a
+    test, and a mock of Ray would test nothing of it: these tests run in CI's
+    second command, one process sharing one cluster.
+    """
+    for item in items:
+        if "ray_instance" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ci)
+
+
 def tiny_linear_study(**changes) -> dict:
     """A small Study-1-like study: linear Q-learning on CartPole-v1 capped at 50 steps."""
     study = {

@@ -22,7 +22,11 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
+#: CI's second command runs this module (it compiles every dense part in an empty numba cache: no faster
+#: equivalent; pyproject.toml, marker ``ci``).
+pytestmark = pytest.mark.ci
 
 def _holds_array(numba_type) -> bool:
     from numba.core import types

@@ -31,6 +31,10 @@ from tdlab.stopping import PAUSE_VARIABLE
 
 from run_folders import assert_same_run_folder
 
+#: CI's second command runs this module (real processes killed at every moment of a run: no faster
+#: equivalent; pyproject.toml, marker ``ci``).
+pytestmark = pytest.mark.ci
+
 #: Long enough (about two seconds of simulation) that checkpoints come well before the end.
 STUDY = dict(read_study("mountaincar"), episodes=6000, seeds=2, test_episodes=2, snapshots=[0, "half", "end"])
 
