@@ -92,14 +92,16 @@ def test_malformed_cobs_is_refused_on_both_sides(tool):
 def test_frame_bodies_and_their_checks_agree_with_the_c_header(tool):
     rng = random.Random(4)
     examples = [(frames.COMMAND, frames.command_payload(1, 400)), (frames.SENSE, b""),
+                (frames.HELLO, frames.hello_payload(0xBEEF)),
                 (frames.ACK, frames.ack_payload(65535, frames.DUPLICATE)),
-                (frames.READINGS, frames.readings_payload(7, 3, 1, 513, [(1240, 0), (frames.NO_ECHO, 65535)]))]
+                (frames.READINGS, frames.readings_payload(7, 3, 1, 513, [(1240, 0), (frames.NO_ECHO, 65535)])),
+                (frames.WELCOME, frames.welcome_payload(0xBEEF, 500, 2, [-90, -45, 0, 45, 90]))]
     for frame_type, payload in examples:
-        for seq in (0, 1, 255, 256, 65535, rng.randrange(65536)):
-            body = frames.pack_body(frame_type, seq, payload)
-            assert tool.ask(f"pack {frame_type} {seq} {payload.hex()}") == body.hex()
+        for seq, session in ((0, 0), (1, 1), (255, 65535), (256, 258), (65535, 7), (rng.randrange(65536), 9)):
+            body = frames.pack_body(frame_type, seq, payload, session)
+            assert tool.ask(f"pack {frame_type} {session} {seq} {payload.hex()}") == body.hex()
             assert tool.ask(f"check {body.hex()}") == "0"
-            assert frames.unpack_body(body) == frames.Frame(frame_type, seq, payload)
+            assert frames.unpack_body(body) == frames.Frame(frame_type, seq, payload, session)
     # Every refusal reason, in the same order on both sides.
     reasons = {"short": 1, "long": 2, "crc": 3, "version": 4, "type": 5, "length": 6}
     good = frames.pack_body(frames.COMMAND, 9, frames.command_payload(2, 100))
@@ -109,7 +111,7 @@ def test_frame_bodies_and_their_checks_agree_with_the_c_header(tool):
 
     bad_bodies = {
         "short": good[:5], "long": with_crc(bytes(70)), "crc": good[:-1] + bytes([good[-1] ^ 1]),
-        "version": with_crc(b"\x02" + good[1:-2]), "type": with_crc(b"\x01\x07" + good[2:-2]),
+        "version": with_crc(b"\x01" + good[1:-2]), "type": with_crc(b"\x02\x07" + good[2:-2]),
         "length": with_crc(good[:-3]),
     }
     for reason, body in bad_bodies.items():
@@ -140,30 +142,59 @@ def test_frame_reader_resynchronises_and_counts_refusals():
     assert reader.reasons["long"] == 1
 
 
-def core_script(rng: random.Random):
-    """A session of frames, clock ticks and one-byte codes exercising every rule of the core."""
+def core_script(rng: random.Random, core: RobotCore):
+    """A session of frames, clock ticks and one-byte codes exercising every rule of the core.
+
+    Frames carry the session the robot opened (read from the Python twin, whose replies the test checks
+    against C's); some are replays of frames sent before, of this session or an earlier one, some jump
+    beyond the seq window, some reuse the last seq with another type, some open a new session.
+    """
     t = 0
     seq = 40000
-    for step in range(160):
+    sent = []
+
+    def frame(frame_type, payload, at_seq=None):
+        body = frames.pack_body(frame_type, seq if at_seq is None else at_seq, payload, core.session)
+        sent.append(body)
+        return body
+
+    yield ("body", t, frames.pack_body(frames.HELLO, seq, frames.hello_payload(77)))
+    nonce, hello_seq = 77, seq
+    for step in range(220):
         t += rng.choice((1, 5, 50, 120, 199, 200, 201, 450, 499, 500, 501, 700))
         kind = rng.random()
-        if kind < 0.4:
+        if kind < 0.35:
             code = rng.choice((0, 1, 2, 3, 4, 5, 9, 255))
             ttl = rng.choice((0, 50, 150, 200, 400, 600, 1000, 65535))
             if rng.random() < 0.3:
                 seq -= 1  # a retransmission of the previous seq
-            yield ("body", t, frames.pack_body(frames.COMMAND, seq, frames.command_payload(code, ttl)))
             seq = (seq + 1) & 0xFFFF
-        elif kind < 0.6:
-            yield ("body", t, frames.pack_body(frames.SENSE, seq, b""))
+            yield ("body", t, frame(frames.COMMAND, frames.command_payload(code, ttl)))
+        elif kind < 0.5:
             seq = (seq + 1) & 0xFFFF
-        elif kind < 0.7:
-            body = bytearray(frames.pack_body(frames.COMMAND, seq, frames.command_payload(1, 200)))
+            yield ("body", t, frame(frames.SENSE, b""))
+        elif kind < 0.55:
+            body = bytearray(frame(frames.COMMAND, frames.command_payload(1, 200), (seq + 1) & 0xFFFF))
             body[rng.randrange(len(body))] ^= 1 << rng.randrange(8)
             yield ("body", t, bytes(body))
-        elif kind < 0.75:
-            yield ("body", t, frames.pack_body(frames.ACK, seq, frames.ack_payload(1, 0)))  # not for a robot
-        elif kind < 0.85:
+        elif kind < 0.58:
+            yield ("body", t, frames.pack_body(frames.ACK, seq, frames.ack_payload(1, 0), core.session))
+        elif kind < 0.66 and sent:
+            yield ("body", t, rng.choice(sent))  # a replay: of this session (an older seq) or an earlier one
+        elif kind < 0.69:
+            jump = rng.choice((frames.SEQ_WINDOW, frames.SEQ_WINDOW + 1, 30000))
+            yield ("body", t, frame(frames.SENSE, b"", (seq + jump) & 0xFFFF))
+        elif kind < 0.72:
+            other = rng.choice(((frames.SENSE, b""), (frames.COMMAND, frames.command_payload(1, 100))))
+            yield ("body", t, frame(*other, seq))  # the last seq again, maybe with another type
+        elif kind < 0.76:
+            if rng.random() < 0.4:  # the same HELLO again: the same session, unless something came since
+                yield ("body", t, frames.pack_body(frames.HELLO, hello_seq, frames.hello_payload(nonce)))
+            else:
+                seq = (seq + rng.randrange(1, 5000)) & 0xFFFF
+                nonce, hello_seq = rng.randrange(65536), seq
+                yield ("body", t, frames.pack_body(frames.HELLO, seq, frames.hello_payload(nonce)))
+        elif kind < 0.86:
             yield ("code", t, rng.choice((1, 2, 3, 4, 5, 0, 6)))
         else:
             yield ("tick", t, None)
@@ -173,13 +204,16 @@ def test_the_emulators_firmware_model_is_the_c_core(tool):
     """Same frames, same clock: the same replies, byte for byte, and the same servo pulses after each."""
     for seed in range(3):
         rng = random.Random(seed)
-        assert tool.ask("robot 500") == "ok"
-        core = RobotCore(500)
-        sensors = Sensors([1240, frames.NO_ECHO, 3000], [0, None, 0], whiskers=2)
+        first_session = (65534, 1, 300)[seed]  # the first seed wraps the session counter past 65535
+        assert tool.ask(f"robot 500 {first_session}") == "ok"
+        core = RobotCore(500, first_session=first_session)
+        angles = [-90, 0, 45]
+        sensors = Sensors([1240, frames.NO_ECHO, 3000], [0, None, 0], whiskers=2, angles=angles)
         replies = 0
-        for what, t, data in core_script(rng):
-            sensors.measured_ms = [max(0, t - 17), None, max(0, t - 310)]
-            assert tool.ask("sensors 3 2 1240 {} 1 65535 0 0 3000 {} 1".format(max(0, t - 17), max(0, t - 310))) == "ok"
+        for what, t, data in core_script(rng, core):
+            # the third sensor measured after the robot's clock: fresh, not "never measured"
+            sensors.measured_ms = [max(0, t - 17), None, t + 3]
+            assert tool.ask("sensors 3 2 1240 {} 1 -90 65535 0 0 0 3000 {} 1 45".format(max(0, t - 17), t + 3)) == "ok"
             if what == "body":
                 reply, _, _ = core.on_body(data, t, sensors)
                 answer = tool.ask(f"body {t} {data.hex()}")
@@ -193,14 +227,51 @@ def test_the_emulators_firmware_model_is_the_c_core(tool):
                 tool.ask(f"tick {t}")
             left, right = core.pulses()
             assert tool.ask("state") == f"{core.code} {int(core.moving)} {left} {right} {core.rejected} " \
-                                        f"{core.watchdog_stops}"
-        assert replies > 50 and core.watchdog_stops > 0 and core.rejected > 0
+                                        f"{core.watchdog_stops} {core.session} {core.stale}"
+        assert replies > 50 and core.watchdog_stops > 0 and core.rejected > core.stale > 10
+        assert core.session != first_session  # new sessions were opened
+
+
+def test_sessions_and_the_seq_window_of_the_core():
+    """A replay of an earlier session, an old or far-ahead seq: refused and counted; a retransmission is not."""
+    core = RobotCore(500, first_session=7)
+    sensors = Sensors(angles=[-90, -45, 0, 45, 90])
+
+    def send(frame_type, seq, payload=b"", session=None, t=0):
+        body = frames.pack_body(frame_type, seq, payload, core.session if session is None else session)
+        reply = core.on_body(body, t, sensors)[0]
+        return None if reply is None else frames.unpack_body(reply)
+
+    assert send(frames.COMMAND, 1, frames.command_payload(1, 100), session=0) is None  # no session yet
+    assert core.stale == 1 and core.pulses() == (0, 0)
+    welcome = send(frames.HELLO, 100, frames.hello_payload(555), session=0)
+    assert welcome.type == frames.WELCOME and welcome.session == 7 == core.session
+    parsed = frames.parse_welcome(welcome.payload)
+    assert (parsed.nonce, parsed.watchdog_ms, parsed.whiskers, parsed.angles) == (555, 500, 2, [-90, -45, 0, 45, 90])
+    assert send(frames.HELLO, 100, frames.hello_payload(555), session=0).session == 7  # its retransmission: same
+    ack = send(frames.COMMAND, 101, frames.command_payload(1, 1000))
+    assert frames.parse_ack(ack.payload) == (101, frames.ACCEPTED) and ack.session == 7
+    assert frames.parse_ack(send(frames.COMMAND, 101, frames.command_payload(1, 1000)).payload)[1] == frames.DUPLICATE
+    assert send(frames.SENSE, 101) is None  # the last seq with another type: stale
+    assert send(frames.COMMAND, 100, frames.command_payload(2, 1000)) is None  # older
+    assert send(frames.COMMAND, 101 + frames.SEQ_WINDOW + 1, frames.command_payload(2, 1000)) is None  # too far
+    assert core.stale == 4 and core.code == 1
+    readings = frames.parse_readings(send(frames.SENSE, 101 + frames.SEQ_WINDOW).payload)  # the window's edge
+    assert readings.flags & frames.FLAG_STALE and readings.rejected == 4
+    assert not frames.parse_readings(send(frames.SENSE, 101 + frames.SEQ_WINDOW).payload).flags & frames.FLAG_STALE
+    old = frames.pack_body(frames.COMMAND, 2000, frames.command_payload(1, 1000), 7)
+    assert send(frames.HELLO, 3, frames.hello_payload(556), session=0).session == 8  # a new session ...
+    assert core.code == 0 and core.pulses() == (0, 0)  # ... stops what the last one ran
+    assert core.on_body(old, 0, sensors)[0] is None and core.stale == 5  # session 7's frame, replayed, is refused
+    assert frames.parse_ack(send(frames.COMMAND, 4, frames.command_payload(3, 100)).payload)[1] == frames.ACCEPTED
 
 
 def test_watchdog_motions_duplicates_and_ttl_of_the_core():
     core = RobotCore(500)
+    core.on_body(frames.pack_body(frames.HELLO, 0, frames.hello_payload(1)), 0, Sensors())
     command = lambda seq, code, ttl, t: frames.parse_ack(frames.unpack_body(  # noqa: E731
-        core.on_body(frames.pack_body(frames.COMMAND, seq, frames.command_payload(code, ttl)), t, Sensors())[0]
+        core.on_body(frames.pack_body(frames.COMMAND, seq, frames.command_payload(code, ttl), core.session), t,
+                     Sensors())[0]
     ).payload)[1]
     assert core.pulses() == (0, 0)
     assert command(1, 1, 1000, 0) == frames.ACCEPTED and core.pulses() == (1700, 1300)

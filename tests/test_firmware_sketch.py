@@ -63,12 +63,27 @@ def sketch(sketch_binary):
     s.close()
 
 
+SESSION = [0]
+
+
+def open_session(sketch, seq=6, at=1):
+    """HELLO over serial; the session number the sketch gave (later frames carry it)."""
+    sketch.ask("serial " + frames.encode(frames.HELLO, seq, frames.hello_payload(4242)).hex())
+    sketch.at(at)
+    (welcome,) = sketch.serial_frames()
+    assert welcome.type == frames.WELCOME and frames.parse_welcome(welcome.payload).nonce == 4242
+    assert frames.parse_welcome(welcome.payload).angles == [-90, -45, 0, 45, 90]  # the default build's sensors
+    SESSION[0] = welcome.session
+    return welcome.session
+
+
 def command(seq, code, ttl=1000):
-    return frames.encode(frames.COMMAND, seq, frames.command_payload(code, ttl)).hex()
+    return frames.encode(frames.COMMAND, seq, frames.command_payload(code, ttl), SESSION[0]).hex()
 
 
 def test_serial_commands_run_without_blocking_and_the_watchdog_detaches(sketch):
     assert sketch.servos() == (0, 0)  # detached from power-up until a command arrives
+    open_session(sketch)
     sketch.ask("serial " + command(7, 1))
     sketch.at(1000)
     (ack,) = sketch.serial_frames()
@@ -87,7 +102,7 @@ def test_serial_commands_run_without_blocking_and_the_watchdog_detaches(sketch):
     sketch.at(1800)
     assert sketch.servos() == (0, 0)  # 500 ms without a command: the watchdog detached the servos
     sketch.ask("pin 7 0")  # the right whisker closes (pulls its pin low)
-    sketch.ask("serial " + frames.encode(frames.SENSE, 8).hex())
+    sketch.ask("serial " + frames.encode(frames.SENSE, 8, b"", SESSION[0]).hex())
     sketch.at(1810)
     (readings,) = sketch.serial_frames()
     parsed = frames.parse_readings(readings.payload)
@@ -96,6 +111,7 @@ def test_serial_commands_run_without_blocking_and_the_watchdog_detaches(sketch):
 
 
 def test_corrupted_serial_frames_are_refused_counted_and_not_run(sketch):
+    open_session(sketch, seq=0)
     good = bytes.fromhex(command(1, 3))
     bad = bytearray(good)
     bad[3] ^= 0x04
@@ -105,7 +121,7 @@ def test_corrupted_serial_frames_are_refused_counted_and_not_run(sketch):
     acks = sketch.serial_frames()
     assert [frames.parse_ack(a.payload) for a in acks] == [(1, frames.ACCEPTED)]
     assert sketch.servos() == (1300, 1300)  # right
-    sketch.ask("serial " + frames.encode(frames.SENSE, 2).hex())
+    sketch.ask("serial " + frames.encode(frames.SENSE, 2, b"", SESSION[0]).hex())
     sketch.at(20)
     assert frames.parse_readings(sketch.serial_frames()[0].payload).rejected == 2
 
@@ -127,7 +143,11 @@ def test_i2c_one_byte_codes_and_framed_bodies(sketch):
     sketch.ask("i2c 09")  # any other value detaches
     sketch.at(810)
     assert sketch.servos() == (0, 0)
-    body = frames.pack_body(frames.COMMAND, 300, frames.command_payload(1, 100))
+    sketch.ask("i2c " + frames.pack_body(frames.HELLO, 299, frames.hello_payload(9)).hex())
+    sketch.at(850)
+    welcome = frames.unpack_i2c_reply(bytes.fromhex(sketch.ask("request")))
+    assert welcome.type == frames.WELCOME and frames.parse_welcome(welcome.payload).nonce == 9
+    body = frames.pack_body(frames.COMMAND, 300, frames.command_payload(1, 100), welcome.session)
     sketch.ask("i2c " + body.hex())
     sketch.at(900)
     reply = bytes.fromhex(sketch.ask("request"))

@@ -5,14 +5,14 @@
  *   crc HEX              -> CRC-16/XMODEM, 4 hex digits
  *   enc HEX              -> COBS encoding
  *   dec HEX              -> COBS decoding, or ERR
- *   pack TYPE SEQ HEX    -> the body of a frame (TYPE and SEQ in decimal)
+ *   pack TYPE SESSION SEQ HEX -> the body of a frame (TYPE, SESSION and SEQ in decimal)
  *   check HEX            -> the refusal reason of a body (0 = accepted)
- *   robot WATCHDOG_MS    -> a fresh robot core ("ok")
- *   sensors N WHISKERS D0 T0 M0 ... -> the sensors (distance mm, measured at ms, measured flag) ("ok")
+ *   robot WATCHDOG_MS FIRST_SESSION -> a fresh robot core ("ok")
+ *   sensors N WHISKERS D0 T0 M0 A0 ... -> the sensors (distance mm, measured at ms, measured flag, angle) ("ok")
  *   body NOW HEX         -> the reply body to a received body, or - for none
  *   code NOW CODE        -> a one-byte I2C command ("ok")
  *   tick NOW             -> run the clock ("ok")
- *   state                -> code moving left_us right_us rejected watchdog_stops
+ *   state                -> code moving left_us right_us rejected watchdog_stops session stale
  * Build: cc -std=c99 -Wall -Wextra -Werror -I firmware/tdlab_robot firmware/host/frame_tool.c
  */
 #include <stdio.h>
@@ -63,26 +63,30 @@ int main(void) {
             size_t m = tdlab_cobs_decode(in, n, out);
             if (m == 0 && !(n == 1 && in[0] == 1)) printf("ERR\n"); /* "01" is the empty frame */ else print_hex(out, m);
         } else if (!strcmp(verb, "pack")) {
-            sscanf(rest, "%lu %lu %4095s", &a, &b, hex);
+            unsigned long c = 0;
+            sscanf(rest, "%lu %lu %lu %4095s", &a, &c, &b, hex);
             size_t n = from_hex(hex, in, sizeof in);
-            print_hex(out, tdlab_frame_pack((uint8_t)a, (uint16_t)b, in, n, out));
+            print_hex(out, tdlab_frame_pack((uint8_t)a, (uint16_t)c, (uint16_t)b, in, n, out));
         } else if (!strcmp(verb, "check")) {
             sscanf(rest, "%4095s", hex);
             size_t n = from_hex(hex, in, sizeof in);
             printf("%d\n", tdlab_frame_check(in, n));
         } else if (!strcmp(verb, "robot")) {
-            sscanf(rest, "%lu", &a);
+            sscanf(rest, "%lu %lu", &a, &b);
             tdlab_robot_init(&robot, (uint16_t)a);
+            if (b) robot.next_session = (uint16_t)b;
             printf("ok\n");
         } else if (!strcmp(verb, "sensors")) {
             char *p = (char *)rest;
             memset(&sensors, 0, sizeof sensors);
             sensors.n_rays = (uint8_t)strtoul(p, &p, 10);
             sensors.whiskers = (uint8_t)strtoul(p, &p, 10);
+            sensors.n_whiskers = 2;
             for (uint8_t i = 0; i < sensors.n_rays && i < TDLAB_MAX_RAYS; i++) {
                 sensors.distance_mm[i] = (uint16_t)strtoul(p, &p, 10);
                 sensors.measured_ms[i] = (uint32_t)strtoul(p, &p, 10);
                 sensors.measured[i] = (uint8_t)strtoul(p, &p, 10);
+                sensors.angle_deg[i] = (int8_t)strtol(p, &p, 10);
             }
             printf("ok\n");
         } else if (!strcmp(verb, "body")) {
@@ -101,7 +105,8 @@ int main(void) {
         } else if (!strcmp(verb, "state")) {
             uint16_t l, r;
             tdlab_robot_pulses(&robot, &l, &r);
-            printf("%u %u %u %u %u %u\n", robot.code, robot.moving, l, r, robot.rejected, robot.watchdog_stops);
+            printf("%u %u %u %u %u %u %u %u\n", robot.code, robot.moving, l, r, robot.rejected, robot.watchdog_stops,
+                   robot.session, robot.stale);
         } else {
             printf("?\n");
         }

@@ -5,36 +5,79 @@
  *   I2C slave at address 0x04 (A4 = SDA, A5 = SCL):
  *     - one byte = the thesis' command code (1 forward, 2 left, 3 right, 4 backward, 5 nothing,
  *       any other value stops and detaches the servos), so the thesis' Pi program works unchanged;
- *     - 6 to 32 bytes = a framed body (tdlab_frame.h); the reply is read with one 32-byte read.
+ *     - 8 to 32 bytes = a framed body (tdlab_frame.h); the reply is read with one 32-byte read
+ *       (a READINGS reply there carries at most TDLAB_MAX_I2C_RAYS rays: its n says how many).
  *   USB serial at 115200 baud: COBS frames delimited by 0x00, checked by CRC-16/XMODEM.
  *
- * Nothing blocks: the I2C callbacks only copy bytes; loop() runs the frames, ends motions on time
- * (millis(), no delay()) and enforces the watchdog: no valid command for TDLAB_WATCHDOG_MS (500 ms)
+ * The I2C callbacks only copy bytes; loop() runs the frames, ends motions on time (millis(), no
+ * delay(); a sensor's pulseIn() holds loop() for up to 25 ms, so no ping starts within 26 ms of a
+ * motion's end or the watchdog's deadline) and enforces the watchdog: no valid command for TDLAB_WATCHDOG_MS (500 ms)
  * detaches the servos once the running motion (at most 600 ms) has ended, so a crashed or
  * unplugged computer cannot leave the robot driving.
  * The rules themselves are in tdlab_robot_core.h (plain C, tested on the host by tdlab's suite).
  *
- * Optional sensors on the Arduino (sensors.source: link): set TDLAB_N_RAYS > 0 and the HC-SR04
- * pins below; whiskers on pins 5 and 7 (Parallax whisker kit: contact pulls the pin LOW).
+ * Sensors on the Arduino (sensors.source: link): TDLAB_N_RAYS HC-SR04s (default 5, the thesis robot's, at
+ * TDLAB_RAY_ANGLES 0°, ±45°, ±90°, reported in WELCOME so that the computer can check its configuration);
+ * whiskers on pins 5 and 7 (Parallax whisker kit: contact pulls the pin LOW).  Every pin, the sensor count
+ * and the timings are compile-time options: make -C firmware OPTIONS="-DTDLAB_N_RAYS=0" builds the robot
+ * whose HC-SR04s are on the Pi (sensors.source: gpio).
  */
 #include <Servo.h>
 #include <Wire.h>
+#ifdef __AVR__
+#include <avr/eeprom.h>
+#endif
 
 #include "tdlab_robot_core.h"
 
+#ifndef I2C_ADDRESS
 #define I2C_ADDRESS 0x04
+#endif
+#ifndef SERIAL_BAUD
 #define SERIAL_BAUD 115200
+#endif
+#ifndef LEFT_SERVO_PIN
 #define LEFT_SERVO_PIN 13
+#endif
+#ifndef RIGHT_SERVO_PIN
 #define RIGHT_SERVO_PIN 12
+#endif
+#ifndef LEFT_WHISKER_PIN
 #define LEFT_WHISKER_PIN 5
+#endif
+#ifndef RIGHT_WHISKER_PIN
 #define RIGHT_WHISKER_PIN 7
-#define TDLAB_N_RAYS 0 /* HC-SR04s wired to the Arduino; 0 = the Pi reads them (sensors.source: gpio) */
+#endif
+#ifndef TDLAB_N_RAYS
+#define TDLAB_N_RAYS 5 /* HC-SR04s wired to the Arduino; 0 = the Pi reads them (sensors.source: gpio) */
+#endif
+#ifndef TDLAB_RAY_ANGLES
+#define TDLAB_RAY_ANGLES {-90, -45, 0, 45, 90} /* degrees, + = left: config.sensors.rays, in this order */
+#endif
+#ifndef TDLAB_TRIGGER_PINS
+#define TDLAB_TRIGGER_PINS {2, 4, 8, 10, 14} /* 14 = A0 */
+#endif
+#ifndef TDLAB_ECHO_PINS
+#define TDLAB_ECHO_PINS {3, 6, 9, 11, 15} /* 15 = A1 */
+#endif
+#ifndef PING_INTERVAL_MS
+#define PING_INTERVAL_MS 30 /* one sensor per ping, in turn: each is measured every N_RAYS * 30 ms */
+#endif
+#ifndef ECHO_TIMEOUT_US
 #define ECHO_TIMEOUT_US 25000UL /* about 4.3 m there and back */
+#endif
+#ifndef MAX_RANGE_MM
 #define MAX_RANGE_MM 4000
+#endif
+#define EEPROM_SESSION_ADDRESS 0 /* the last session number given out (2 bytes) */
 
+#if TDLAB_N_RAYS > TDLAB_MAX_RAYS
+#error "TDLAB_N_RAYS is more than a READINGS frame holds (TDLAB_MAX_RAYS)"
+#endif
 #if TDLAB_N_RAYS > 0
-static const uint8_t TRIGGER_PINS[TDLAB_N_RAYS] = {8};
-static const uint8_t ECHO_PINS[TDLAB_N_RAYS] = {9};
+static const uint8_t TRIGGER_PINS[TDLAB_N_RAYS] = TDLAB_TRIGGER_PINS;
+static const uint8_t ECHO_PINS[TDLAB_N_RAYS] = TDLAB_ECHO_PINS;
+static const int8_t RAY_ANGLES[TDLAB_N_RAYS] = TDLAB_RAY_ANGLES;
 #endif
 
 static tdlab_robot robot;
@@ -89,7 +132,15 @@ static void apply_servos(void) {
     apply_servo(right_servo, RIGHT_SERVO_PIN, attached_right, r);
 }
 
-static void read_sensors(uint32_t now) {
+/* Whether a ping (up to ECHO_TIMEOUT_US of pulseIn) started now would end after the robot's next deadline. */
+static int deadline_near(uint32_t now) {
+    uint32_t margin = ECHO_TIMEOUT_US / 1000UL + 1;
+    if (robot.moving && tdlab_reached(now + margin, robot.motion_end)) return 1;
+    if (robot.fed && robot.code != 0 && tdlab_reached(now + margin, robot.last_command + robot.watchdog_ms)) return 1;
+    return 0;
+}
+
+static void read_sensors(void) {
     sensors.whiskers = (uint8_t)((digitalRead(LEFT_WHISKER_PIN) == LOW ? 1 : 0) |
                                  (digitalRead(RIGHT_WHISKER_PIN) == LOW ? 2 : 0));
 #if TDLAB_N_RAYS > 0
@@ -98,20 +149,30 @@ static void read_sensors(uint32_t now) {
        since the computer sends one short frame and waits for its answer */
     static uint8_t next = 0;
     static uint32_t last_ping = 0;
-    if (now - last_ping >= 30) {
-        last_ping = now;
+    uint32_t start = millis();
+    if (start - last_ping >= PING_INTERVAL_MS && !deadline_near(start)) {
+        last_ping = start;
         digitalWrite(TRIGGER_PINS[next], HIGH);
         delayMicroseconds(10);
         digitalWrite(TRIGGER_PINS[next], LOW);
         unsigned long echo_us = pulseIn(ECHO_PINS[next], HIGH, ECHO_TIMEOUT_US);
         uint32_t mm = (uint32_t)(echo_us * 343UL / 2000UL);
         sensors.distance_mm[next] = echo_us == 0 ? TDLAB_NO_ECHO : (mm > MAX_RANGE_MM ? TDLAB_OUT_OF_RANGE : (uint16_t)mm);
-        sensors.measured_ms[next] = millis();
+        sensors.measured_ms[next] = millis(); /* loop() reads its clock after this: ages are never negative */
         sensors.measured[next] = 1;
         next = (uint8_t)((next + 1) % TDLAB_N_RAYS);
     }
-#else
-    (void)now;
+#endif
+}
+
+/* Keep the last session number given out in EEPROM: a reset never hands out an earlier session's number. */
+static void remember_session(void) {
+#ifdef __AVR__
+    static uint16_t saved = 0;
+    if (robot.session != 0 && robot.session != saved) {
+        eeprom_update_word((uint16_t *)EEPROM_SESSION_ADDRESS, robot.session);
+        saved = robot.session;
+    }
 #endif
 }
 
@@ -128,6 +189,7 @@ static void handle_serial_frame(uint32_t now) {
         Serial.write(encoded, e);
         Serial.write((uint8_t)0);
     }
+    remember_session();
 }
 
 void setup(void) {
@@ -137,10 +199,15 @@ void setup(void) {
     for (uint8_t i = 0; i < TDLAB_N_RAYS; i++) {
         pinMode(TRIGGER_PINS[i], OUTPUT);
         pinMode(ECHO_PINS[i], INPUT);
+        sensors.angle_deg[i] = RAY_ANGLES[i];
     }
 #endif
     sensors.n_rays = TDLAB_N_RAYS;
+    sensors.n_whiskers = 2;
     tdlab_robot_init(&robot, TDLAB_WATCHDOG_MS);
+#ifdef __AVR__
+    robot.next_session = tdlab_session_after(eeprom_read_word((uint16_t *)EEPROM_SESSION_ADDRESS));
+#endif
     Serial.begin(SERIAL_BAUD);
     Wire.begin(I2C_ADDRESS);
     /* Wire.begin() turns on the ATmega's internal pull-ups, to 5 V; the Pi's pins take 3.3 V only.
@@ -152,8 +219,8 @@ void setup(void) {
 }
 
 void loop(void) {
+    read_sensors(); /* first: a measurement is never stamped after the `now` its age is computed from */
     uint32_t now = millis();
-    read_sensors(now);
 
     if (i2c_in_ready) {
         uint8_t body[TDLAB_MAX_BODY], reply[TDLAB_MAX_BODY];
@@ -165,7 +232,10 @@ void loop(void) {
         if (n == 1) {
             tdlab_robot_on_code(&robot, body[0], now);
         } else {
-            size_t m = tdlab_robot_on_body(&robot, body, n, now, &sensors, reply);
+            tdlab_sensors on_bus = sensors; /* a 32-byte read holds TDLAB_MAX_I2C_RAYS rays */
+            if (on_bus.n_rays > TDLAB_MAX_I2C_RAYS) on_bus.n_rays = TDLAB_MAX_I2C_RAYS;
+            size_t m = tdlab_robot_on_body(&robot, body, n, now, &on_bus, reply);
+            remember_session();
             noInterrupts();
             for (uint8_t i = 0; i < m && i < 32; i++) i2c_reply[i] = reply[i];
             i2c_reply_len = (uint8_t)(m > 32 ? 0 : m);

@@ -11,6 +11,16 @@
  * Command codes (the thesis'): 1 forward, 2 left, 3 right, 4 backward,
  * 5 nothing (servos held at their stop pulse), any other value stops and
  * detaches the servos.
+ *
+ * Sessions: a HELLO opens a session; the robot numbers it (next_session, which
+ * the sketch keeps in EEPROM so that numbers never repeat across resets), stops
+ * whatever ran, and answers WELCOME with the number and what it has (watchdog,
+ * whiskers, ray angles).  A COMMAND or SENSE of another session, or whose seq is
+ * not 1 ... TDLAB_SEQ_WINDOW ahead of the last accepted seq (mod 65536), is
+ * refused and counted (stale, and in rejected); the same seq and type as the last
+ * accepted frame is a retransmission: a COMMAND is acknowledged DUPLICATE and
+ * not run again, a SENSE is answered again.  A retransmitted HELLO (same seq and
+ * nonce, nothing accepted since) gets the same WELCOME, not a new session.
  */
 #ifndef TDLAB_ROBOT_CORE_H
 #define TDLAB_ROBOT_CORE_H
@@ -32,6 +42,8 @@ typedef struct {
     uint32_t measured_ms[TDLAB_MAX_RAYS]; /* when each sensor last measured */
     uint8_t measured[TDLAB_MAX_RAYS];     /* 0 if it never measured */
     uint8_t whiskers;                     /* bit i: whisker i closed */
+    uint8_t n_whiskers;                   /* how many whiskers the robot has (reported in WELCOME) */
+    int8_t angle_deg[TDLAB_MAX_RAYS];     /* each sensor's direction, degrees, + = left (reported in WELCOME) */
 } tdlab_sensors;
 
 typedef struct {
@@ -41,10 +53,15 @@ typedef struct {
     uint32_t motion_end;   /* when the running motion ends */
     uint32_t last_command; /* when the last valid command arrived */
     uint8_t fed;           /* 1 once a valid command arrived (the watchdog is armed) */
-    uint8_t have_seq;
-    uint16_t last_seq;     /* the last COMMAND's seq: a retransmission of it is never run again */
+    uint16_t session;      /* the open session's number; 0: none (every COMMAND and SENSE is refused) */
+    uint16_t next_session; /* the number the next HELLO gets (never 0) */
+    uint8_t last_type;     /* type and seq of the last accepted frame */
+    uint16_t last_seq;
+    uint16_t hello_nonce;  /* the nonce of the HELLO that opened the session */
     uint16_t tx_seq;       /* seq of the next frame the robot sends */
-    uint16_t rejected;     /* frames refused since start (mod 65536) */
+    uint16_t rejected;     /* frames refused since start, stale ones included (mod 65536) */
+    uint16_t stale;        /* frames refused for their session or seq (mod 65536) */
+    uint8_t stale_latched;
     uint8_t watchdog_latched;
     uint16_t watchdog_stops;
 } tdlab_robot;
@@ -80,7 +97,11 @@ static inline void tdlab_robot_init(tdlab_robot *r, uint16_t watchdog_ms) {
     uint8_t *p = (uint8_t *)r;
     for (size_t i = 0; i < sizeof(*r); i++) p[i] = 0;
     r->watchdog_ms = watchdog_ms ? watchdog_ms : TDLAB_WATCHDOG_MS;
+    r->next_session = 1;
 }
+
+/* The session number after `session` (0 is never one). */
+static inline uint16_t tdlab_session_after(uint16_t session) { return (uint16_t)(session == 0xFFFFu ? 1 : session + 1); }
 
 /* Whether a millisecond clock has reached `deadline` (wrap-safe for gaps below 2^31 ms). */
 static inline int tdlab_reached(uint32_t now, uint32_t deadline) { return (int32_t)(now - deadline) >= 0; }
@@ -127,6 +148,26 @@ static inline void tdlab_robot_tick(tdlab_robot *r, uint32_t now) {
     }
 }
 
+/* Refuse a frame for its session or seq: counted, latched for the next READINGS, not answered. */
+static inline size_t tdlab_robot_stale(tdlab_robot *r) {
+    r->stale++;
+    r->rejected++;
+    r->stale_latched = 1;
+    return 0;
+}
+
+/* WELCOME: the nonce, then what this robot has, so that the computer can check its configuration. */
+static inline size_t tdlab_robot_welcome(tdlab_robot *r, const tdlab_sensors *s, uint8_t *reply) {
+    uint8_t payload[6 + TDLAB_MAX_RAYS];
+    uint8_t rays = s->n_rays > TDLAB_MAX_RAYS ? TDLAB_MAX_RAYS : s->n_rays;
+    tdlab_put16(payload, r->hello_nonce);
+    tdlab_put16(payload + 2, r->watchdog_ms);
+    payload[4] = s->n_whiskers;
+    payload[5] = rays;
+    for (uint8_t i = 0; i < rays; i++) payload[6 + i] = (uint8_t)s->angle_deg[i];
+    return tdlab_frame_pack(TDLAB_WELCOME, r->session, r->tx_seq++, payload, 6 + (size_t)rays, reply);
+}
+
 /*
  * Handle one received body (serial: after COBS decoding; I2C: as written).
  * Writes the reply body into `reply` (room for TDLAB_MAX_BODY) and returns its
@@ -136,30 +177,51 @@ static inline size_t tdlab_robot_on_body(tdlab_robot *r, const uint8_t *body, si
                                          const tdlab_sensors *s, uint8_t *reply) {
     uint8_t payload[7 + 4 * TDLAB_MAX_RAYS];
     tdlab_robot_tick(r, now);
-    if (tdlab_frame_check(body, n) != TDLAB_OK || (body[1] != TDLAB_COMMAND && body[1] != TDLAB_SENSE)) {
+    if (tdlab_frame_check(body, n) != TDLAB_OK ||
+        (body[1] != TDLAB_COMMAND && body[1] != TDLAB_SENSE && body[1] != TDLAB_HELLO)) {
         r->rejected++;
         return 0;
     }
-    uint16_t seq = tdlab_get16(body + 2);
-    if (body[1] == TDLAB_COMMAND) {
-        uint8_t code = body[4];
-        uint16_t ttl = tdlab_get16(body + 5);
+    uint8_t type = body[1];
+    uint16_t session = tdlab_get16(body + 2);
+    uint16_t seq = tdlab_get16(body + 4);
+    if (type == TDLAB_HELLO) {
+        uint16_t nonce = tdlab_get16(body + TDLAB_HEADER_SIZE);
+        if (!(r->session && r->last_type == TDLAB_HELLO && r->last_seq == seq && r->hello_nonce == nonce)) {
+            r->session = r->next_session; /* a new session: whatever the last one ran stops */
+            r->next_session = tdlab_session_after(r->next_session);
+            r->last_type = TDLAB_HELLO;
+            r->last_seq = seq;
+            r->hello_nonce = nonce;
+            r->code = 0;
+            r->moving = 0;
+        }
+        return tdlab_robot_welcome(r, s, reply);
+    }
+    if (r->session == 0 || session != r->session) return tdlab_robot_stale(r);
+    uint16_t ahead = (uint16_t)(seq - r->last_seq);
+    int again = ahead == 0 && type == r->last_type;
+    if (!again && (ahead == 0 || ahead > TDLAB_SEQ_WINDOW)) return tdlab_robot_stale(r);
+    r->last_type = type;
+    r->last_seq = seq;
+    if (type == TDLAB_COMMAND) {
+        uint8_t code = body[TDLAB_HEADER_SIZE];
+        uint16_t ttl = tdlab_get16(body + TDLAB_HEADER_SIZE + 1);
         uint8_t status;
-        if (r->have_seq && seq == r->last_seq) {
+        if (again) {
             r->last_command = now; /* a retransmission is still a sign of life */
             status = TDLAB_DUPLICATE;
         } else {
             status = tdlab_robot_run(r, code, ttl, now);
-            r->have_seq = 1;
-            r->last_seq = seq;
         }
         tdlab_put16(payload, seq);
         payload[2] = status;
-        return tdlab_frame_pack(TDLAB_ACK, r->tx_seq++, payload, 3, reply);
+        return tdlab_frame_pack(TDLAB_ACK, r->session, r->tx_seq++, payload, 3, reply);
     }
     uint8_t flags = (uint8_t)((r->moving ? TDLAB_FLAG_MOVING : 0) | (r->watchdog_latched ? TDLAB_FLAG_WATCHDOG : 0) |
-                              (r->code == 0 ? TDLAB_FLAG_DETACHED : 0));
+                              (r->code == 0 ? TDLAB_FLAG_DETACHED : 0) | (r->stale_latched ? TDLAB_FLAG_STALE : 0));
     r->watchdog_latched = 0;
+    r->stale_latched = 0;
     uint8_t rays = s->n_rays > TDLAB_MAX_RAYS ? TDLAB_MAX_RAYS : s->n_rays;
     tdlab_put16(payload, seq);
     payload[2] = flags;
@@ -167,11 +229,13 @@ static inline size_t tdlab_robot_on_body(tdlab_robot *r, const uint8_t *body, si
     tdlab_put16(payload + 4, r->rejected);
     payload[6] = rays;
     for (uint8_t i = 0; i < rays; i++) {
-        uint32_t age = s->measured[i] ? now - s->measured_ms[i] : 0xFFFFu;
+        /* measured after `now` (the sketch read the clock first): it is fresh, age 0, not "never" */
+        int32_t age = (int32_t)(now - s->measured_ms[i]);
+        uint32_t clipped = !s->measured[i] ? 0xFFFFu : age < 0 ? 0u : (uint32_t)age > 0xFFFFu ? 0xFFFFu : (uint32_t)age;
         tdlab_put16(payload + 7 + 4 * i, s->distance_mm[i]);
-        tdlab_put16(payload + 9 + 4 * i, (uint16_t)(age > 0xFFFFu ? 0xFFFFu : age));
+        tdlab_put16(payload + 9 + 4 * i, (uint16_t)clipped);
     }
-    return tdlab_frame_pack(TDLAB_READINGS, r->tx_seq++, payload, 7 + 4 * (size_t)rays, reply);
+    return tdlab_frame_pack(TDLAB_READINGS, r->session, r->tx_seq++, payload, 7 + 4 * (size_t)rays, reply);
 }
 
 #endif /* TDLAB_ROBOT_CORE_H */

@@ -1,4 +1,4 @@
-"""The framed link between the computer and the motor controller (protocol version 1).
+"""The framed link between the computer and the motor controller (protocol version 2).
 
 Standard library only (Python 3.8+).  The same bytes are produced by the
 firmware's C header ``firmware/tdlab_robot/tdlab_frame.h``; the test suite
@@ -7,15 +7,29 @@ compiles that header and checks both sides byte for byte.
 A frame's *body* is::
 
     offset  size  field
-    0       1     version      1 (VERSION); a body of another version is refused
-    1       1     type         COMMAND 0x01, SENSE 0x02 (computer → robot);
-                               ACK 0x81, READINGS 0x82 (robot → computer)
-    2       2     seq          sequence number, big-endian, 0 … 65535 then wraps;
+    0       1     version      2 (VERSION); a body of another version is refused
+    1       1     type         COMMAND 0x01, SENSE 0x02, HELLO 0x03 (computer → robot);
+                               ACK 0x81, READINGS 0x82, WELCOME 0x83 (robot → computer)
+    2       2     session      the session's number, fixed by the robot's WELCOME
+                               (0 in a HELLO); big-endian
+    4       2     seq          sequence number, big-endian, 0 … 65535 then wraps;
                                each side numbers the frames it sends
-    4       n     payload      depends on the type (below)
-    4+n     2     crc          CRC-16/XMODEM (poly 0x1021, init 0, no reflection,
+    6       n     payload      depends on the type (below)
+    6+n     2     crc          CRC-16/XMODEM (poly 0x1021, init 0, no reflection,
                                no final xor; ``binascii.crc_hqx(data, 0)``) of
-                               bytes 0 … 3+n, big-endian
+                               bytes 0 … 5+n, big-endian
+
+Sessions and sequence numbers: a link session begins with HELLO → WELCOME; the
+robot gives the session its number (the next of a counter it keeps in EEPROM,
+so a number never comes back after a reset) and stops whatever ran.  Either
+side accepts a frame only of the open session and only if its seq is 1 …
+SEQ_WINDOW ahead of the last one it accepted from the other (mod 65536); the
+same seq and type again is a retransmission (below).  Anything else (a frame
+of an earlier session, a replayed or stale seq) is refused and counted: the
+robot counts it in ``rejected`` and sets the STALE flag of its next READINGS;
+the computer counts it in its link's ``stale_session`` / ``stale_seq``.  This
+stops replays and stale frames, not a writer who reads the line and forges a
+newer frame with a valid crc: the crc is no signature.
 
 On the serial line a body is COBS-encoded (Cheshire & Baker, 1999: no 0x00
 byte inside) and followed by one 0x00 delimiter, so a receiver that lost or
@@ -25,25 +39,33 @@ robot's reply is read as one 32-byte read, padded with 0x00 after its crc.
 
 Payloads (multi-byte fields big-endian):
 
+* HELLO ``[nonce u16]``: opens a session (its header's session is 0, its seq
+  the computer's first).  Sent again with the same seq and nonce (its WELCOME
+  was lost), it gets the same WELCOME, not a new session.
+* WELCOME ``[nonce u16][watchdog_ms u16][whiskers u8][n u8]`` then n times
+  ``[angle_deg i8]``: the answer to a HELLO, in the new session: the HELLO's
+  nonce, the firmware's watchdog, how many whiskers and which ultrasonic
+  sensors it has (degrees, + = left, in the order READINGS reports them), so
+  that the computer checks its configuration before the first motion.
 * COMMAND ``[code u8][ttl_ms u16]``: ``code`` is the thesis' command byte
   (1 forward, 2 left, 3 right, 4 backward, 5 nothing; any other value stops
   and detaches the servos).  The command expires ``ttl_ms`` after the robot
   receives it: a longer motion is cut there.  A retransmission (the same
-  ``seq`` as the last COMMAND) is acknowledged DUPLICATE and never run again,
-  however late it comes; the computer starts its numbering at a random
-  ``seq``, so a restarted drive is not taken for a retransmission.  Every
-  valid COMMAND (a retransmission too) feeds the robot's watchdog.
-* SENSE ``[]``: asks for the latest readings.
+  ``seq`` as the last accepted frame, a COMMAND too) is acknowledged DUPLICATE
+  and never run again.  Every valid COMMAND (a retransmission too) feeds the
+  robot's watchdog.
+* SENSE ``[]``: asks for the latest readings (a retransmission is answered again).
 * ACK ``[acked_seq u16][status u8]``: the answer to a COMMAND; status 0
   ACCEPTED (running), 1 DUPLICATE (already run, not run again), 2 STOPPED (a
   stop code, or a code it does not know: servos detached).
 * READINGS ``[acked_seq u16][flags u8][whiskers u8][rejected u16][n u8]``
   then n times ``[distance_mm u16][age_ms u16]``: the answer to a SENSE.
   ``flags`` bit 0 moving, bit 1 the watchdog stopped the servos since the
-  last READINGS, bit 2 servos detached; ``whiskers`` bit i is whisker i
+  last READINGS, bit 2 servos detached, bit 3 a stale frame (another
+  session's, or a seq not newer) was refused since the last READINGS; ``whiskers`` bit i is whisker i
   (1 = contact closed); ``rejected`` counts every frame the robot refused
-  (bad COBS, bad crc, other version, bad length, unknown type) since it
-  started, modulo 65536; distance 0xFFFF = no echo, 0xFFFE = beyond the
+  (bad COBS, bad crc, other version, bad length, unknown type, stale) since
+  it started, modulo 65536; distance 0xFFFF = no echo, 0xFFFE = beyond the
   sensor's range; age = milliseconds since the sensor last measured
   (0xFFFF: never, or longer ago).
 """
@@ -53,33 +75,36 @@ from __future__ import annotations
 import binascii
 import struct
 
-VERSION = 1
+VERSION = 2
 DELIMITER = 0x00
 
 COMMAND = 0x01
 SENSE = 0x02
+HELLO = 0x03
 ACK = 0x81
 READINGS = 0x82
-TYPES = {COMMAND: "COMMAND", SENSE: "SENSE", ACK: "ACK", READINGS: "READINGS"}
+WELCOME = 0x83
+TYPES = {COMMAND: "COMMAND", SENSE: "SENSE", HELLO: "HELLO", ACK: "ACK", READINGS: "READINGS", WELCOME: "WELCOME"}
 
 ACCEPTED, DUPLICATE, STOPPED = 0, 1, 2
 ACK_STATUS = {ACCEPTED: "accepted", DUPLICATE: "duplicate", STOPPED: "stopped"}
 
-FLAG_MOVING, FLAG_WATCHDOG, FLAG_DETACHED = 1, 2, 4
+FLAG_MOVING, FLAG_WATCHDOG, FLAG_DETACHED, FLAG_STALE = 1, 2, 4, 8
 NO_ECHO = 0xFFFF
 OUT_OF_RANGE = 0xFFFE
 AGE_UNKNOWN = 0xFFFF
 
-HEADER_SIZE = 4
+HEADER_SIZE = 6
 CRC_SIZE = 2
 MIN_BODY = HEADER_SIZE + CRC_SIZE
 MAX_BODY = 64
 I2C_REPLY_SIZE = 32  # one Arduino Wire buffer
 MAX_RAYS = 8
 MAX_I2C_RAYS = (I2C_REPLY_SIZE - MIN_BODY - 7) // 4  # 4 rays fit in one 32-byte I²C reply
+SEQ_WINDOW = 1024  # a seq 1 … SEQ_WINDOW ahead of the last accepted one is newer
 
 #: Expected payload length of each type (READINGS: the length for n rays).
-PAYLOAD_SIZE = {COMMAND: 3, SENSE: 0, ACK: 3}
+PAYLOAD_SIZE = {COMMAND: 3, SENSE: 0, HELLO: 2, ACK: 3}
 
 
 class FrameError(ValueError):
@@ -139,34 +164,39 @@ def cobs_decode(data: bytes) -> bytes:
     return bytes(out)
 
 
-def pack_body(frame_type: int, seq: int, payload: bytes = b"") -> bytes:
-    """The body of a frame: version, type, seq, payload, crc."""
-    head = struct.pack(">BBH", VERSION, frame_type, seq & 0xFFFF) + bytes(payload)
+def pack_body(frame_type: int, seq: int, payload: bytes = b"", session: int = 0) -> bytes:
+    """The body of a frame: version, type, session, seq, payload, crc."""
+    head = struct.pack(">BBHH", VERSION, frame_type, session & 0xFFFF, seq & 0xFFFF) + bytes(payload)
     if len(head) + CRC_SIZE > MAX_BODY:
         raise ValueError("frame body of {} bytes is longer than {}".format(len(head) + CRC_SIZE, MAX_BODY))
     return head + struct.pack(">H", crc16(head))
 
 
-def encode(frame_type: int, seq: int, payload: bytes = b"") -> bytes:
+def encode(frame_type: int, seq: int, payload: bytes = b"", session: int = 0) -> bytes:
     """A frame as sent on the serial line: COBS(body) + 0x00."""
-    return cobs_encode(pack_body(frame_type, seq, payload)) + bytes([DELIMITER])
+    return cobs_encode(pack_body(frame_type, seq, payload, session)) + bytes([DELIMITER])
+
+
+def seq_newer(seq: int, last: int) -> bool:
+    """Whether ``seq`` is 1 … SEQ_WINDOW ahead of ``last`` (mod 65536): newer, not replayed or stale."""
+    return 1 <= (seq - last) & 0xFFFF <= SEQ_WINDOW
 
 
 class Frame:
-    """A checked frame: ``type``, ``seq`` and ``payload`` (bytes)."""
+    """A checked frame: ``type``, ``seq``, ``payload`` (bytes) and ``session``."""
 
-    __slots__ = ("type", "seq", "payload")
+    __slots__ = ("type", "seq", "payload", "session")
 
-    def __init__(self, frame_type: int, seq: int, payload: bytes):
-        self.type, self.seq, self.payload = frame_type, seq, bytes(payload)
+    def __init__(self, frame_type: int, seq: int, payload: bytes, session: int = 0):
+        self.type, self.seq, self.payload, self.session = frame_type, seq, bytes(payload), session
 
     def __eq__(self, other):
-        return isinstance(other, Frame) and (self.type, self.seq, self.payload) == (other.type, other.seq,
-                                                                                   other.payload)
+        return isinstance(other, Frame) and (self.type, self.seq, self.payload, self.session) == (
+            other.type, other.seq, other.payload, other.session)
 
     def __repr__(self):
-        return "Frame({}, seq={}, payload={})".format(TYPES.get(self.type, hex(self.type)), self.seq,
-                                                      self.payload.hex())
+        return "Frame({}, session={}, seq={}, payload={})".format(TYPES.get(self.type, hex(self.type)), self.session,
+                                                                  self.seq, self.payload.hex())
 
 
 def unpack_body(body: bytes) -> Frame:
@@ -179,7 +209,7 @@ def unpack_body(body: bytes) -> Frame:
     expected = struct.unpack(">H", body[-CRC_SIZE:])[0]
     if crc16(body[:-CRC_SIZE]) != expected:
         raise FrameError("crc")
-    version, frame_type, seq = struct.unpack(">BBH", body[:HEADER_SIZE])
+    version, frame_type, session, seq = struct.unpack(">BBHH", body[:HEADER_SIZE])
     if version != VERSION:
         raise FrameError("version", "got {}".format(version))
     if frame_type not in TYPES:
@@ -188,9 +218,12 @@ def unpack_body(body: bytes) -> Frame:
     if frame_type == READINGS:
         if len(payload) < 7 or len(payload) != 7 + 4 * payload[6]:
             raise FrameError("length", "READINGS payload of {} bytes".format(len(payload)))
+    elif frame_type == WELCOME:
+        if len(payload) < 6 or len(payload) != 6 + payload[5]:
+            raise FrameError("length", "WELCOME payload of {} bytes".format(len(payload)))
     elif len(payload) != PAYLOAD_SIZE[frame_type]:
         raise FrameError("length", "{} payload of {} bytes".format(TYPES[frame_type], len(payload)))
-    return Frame(frame_type, seq, payload)
+    return Frame(frame_type, seq, payload, session)
 
 
 def decode(encoded: bytes) -> Frame:
@@ -208,6 +241,10 @@ def unpack_i2c_reply(data: bytes) -> Frame:
         if len(data) < HEADER_SIZE + 7:
             raise FrameError("short", "{} bytes".format(len(data)))
         size = HEADER_SIZE + 7 + 4 * data[HEADER_SIZE + 6] + CRC_SIZE
+    elif frame_type == WELCOME:
+        if len(data) < HEADER_SIZE + 6:
+            raise FrameError("short", "{} bytes".format(len(data)))
+        size = HEADER_SIZE + 6 + data[HEADER_SIZE + 5] + CRC_SIZE
     else:
         size = HEADER_SIZE + PAYLOAD_SIZE.get(frame_type, 0) + CRC_SIZE
     if size > len(data):
@@ -301,3 +338,30 @@ def parse_readings(payload: bytes) -> Readings:
     acked_seq, flags, whiskers, rejected, n = struct.unpack(">HBBHB", payload[:7])
     rays = [struct.unpack(">HH", payload[7 + 4 * i: 11 + 4 * i]) for i in range(n)]
     return Readings(acked_seq, flags, whiskers, rejected, rays)
+
+
+def hello_payload(nonce: int) -> bytes:
+    return struct.pack(">H", nonce & 0xFFFF)
+
+
+def welcome_payload(nonce: int, watchdog_ms: int, whiskers: int, angles) -> bytes:
+    """``angles``: each ultrasonic sensor's direction in whole degrees (−128 … 127, + = left)."""
+    angles = [int(round(a)) for a in angles]
+    if len(angles) > MAX_RAYS or any(not -128 <= a <= 127 for a in angles):
+        raise ValueError("a WELCOME holds at most {} angles of -128 ... 127 degrees (got {})".format(MAX_RAYS, angles))
+    return struct.pack(">HHBB", nonce & 0xFFFF, watchdog_ms & 0xFFFF, whiskers & 0xFF, len(angles)) + struct.pack(
+        ">{}b".format(len(angles)), *angles)
+
+
+class Welcome:
+    """A parsed WELCOME payload: what the robot has."""
+
+    __slots__ = ("nonce", "watchdog_ms", "whiskers", "angles")
+
+    def __init__(self, nonce, watchdog_ms, whiskers, angles):
+        self.nonce, self.watchdog_ms, self.whiskers, self.angles = nonce, watchdog_ms, whiskers, angles
+
+
+def parse_welcome(payload: bytes) -> Welcome:
+    nonce, watchdog_ms, whiskers, n = struct.unpack(">HHBB", payload[:6])
+    return Welcome(nonce, watchdog_ms, whiskers, list(struct.unpack(">{}b".format(n), payload[6:6 + n])))

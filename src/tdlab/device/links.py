@@ -12,6 +12,12 @@ chosen (:func:`require` names the missing package in one line).  Every link has
 A request that gets no valid answer is sent again (same ``seq``, so the robot
 never runs a command twice) up to ``retries`` times, ``ack_timeout_ms`` apart;
 then :class:`LinkError` ends the drive, which stops the robot.
+
+A framed link begins with a handshake (:meth:`FramedLink.handshake`: HELLO →
+WELCOME) that fixes the session number; from then on an answer of another
+session, or whose seq is not newer than the robot's last accepted one
+(:func:`frames.seq_newer`), is refused and counted (``stale_session``,
+``stale_seq``), as the robot refuses such frames from the computer.
 """
 
 from __future__ import annotations
@@ -64,8 +70,11 @@ class FramedLink(ABC):
         self.retries = retries
         self.stop_code = stop_code
         self.seq = _first_seq()
+        self.session = None  # fixed by the robot's WELCOME
+        self.welcome = None  # what the robot said it has (frames.Welcome)
+        self._robot_seq = None  # the seq of the robot's last accepted frame
         self.counters = {"sent": 0, "retries": 0, "rejected": 0, "unanswered": 0, "stale_answers": 0,
-                         "bus_errors": 0}
+                         "stale_session": 0, "stale_seq": 0, "bus_errors": 0}
 
     @abstractmethod
     def _send(self, body: bytes) -> None:
@@ -75,10 +84,44 @@ class FramedLink(ABC):
     def _answers(self, deadline: float):
         """Checked frames that arrive before ``deadline`` (refused ones are counted, not returned)."""
 
-    def _exchange(self, frame_type: int, payload: bytes, answer_type: int) -> frames.Frame:
+    def _fresh(self, answer: frames.Frame) -> bool:
+        """Whether an answer is of this session and newer than the robot's last one; counts it if not."""
+        if answer.session != self.session:
+            self.counters["stale_session"] += 1
+            return False
+        if self._robot_seq is not None and not frames.seq_newer(answer.seq, self._robot_seq):
+            self.counters["stale_seq"] += 1
+            return False
+        self._robot_seq = answer.seq
+        return True
+
+    def handshake(self) -> frames.Welcome:
+        """HELLO → WELCOME: a new session (the robot stops whatever ran); returns what the robot has."""
+        nonce = int.from_bytes(os.urandom(2), "big")
         seq = self.seq
         self.seq = (self.seq + 1) & 0xFFFF
-        body = frames.pack_body(frame_type, seq, payload)
+        body = frames.pack_body(frames.HELLO, seq, frames.hello_payload(nonce), 0)
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.counters["retries"] += 1
+            self._send(body)
+            self.counters["sent"] += 1
+            for answer in self._answers(time.monotonic() + self.ack_timeout):
+                if answer.type == frames.WELCOME and answer.payload[:2] == nonce.to_bytes(2, "big"):
+                    self.session, self._robot_seq = answer.session, answer.seq
+                    self.welcome = frames.parse_welcome(answer.payload)
+                    return self.welcome
+                self.counters["stale_answers"] += 1  # another session's frame, or no answer to this HELLO
+            self.counters["unanswered"] += 1
+        raise LinkError("no WELCOME to HELLO seq {} after {} tries of {:g} ms".format(
+            seq, self.retries + 1, self.ack_timeout * 1000))
+
+    def _exchange(self, frame_type: int, payload: bytes, answer_type: int) -> frames.Frame:
+        if self.session is None:
+            self.handshake()
+        seq = self.seq
+        self.seq = (self.seq + 1) & 0xFFFF
+        body = frames.pack_body(frame_type, seq, payload, self.session)
         for attempt in range(self.retries + 1):
             if attempt:
                 self.counters["retries"] += 1
@@ -86,6 +129,8 @@ class FramedLink(ABC):
             self.counters["sent"] += 1
             deadline = time.monotonic() + self.ack_timeout
             for answer in self._answers(deadline):
+                if not self._fresh(answer):
+                    continue
                 if answer.type == answer_type and answer.payload[:2] == seq.to_bytes(2, "big"):
                     return answer
                 self.counters["stale_answers"] += 1  # an answer to an earlier try: its request was already served
@@ -100,23 +145,27 @@ class FramedLink(ABC):
     def sense(self) -> frames.Readings:
         return frames.parse_readings(self._exchange(frames.SENSE, b"", frames.READINGS).payload)
 
-    def wait_ready(self, timeout_ms: float) -> float:
-        """Send SENSE until the robot answers, for up to ``timeout_ms``; returns how long it took (ms).
+    def wait_ready(self, timeout_ms: float, rays=None) -> float:
+        """Open a session (HELLO until the robot answers), for up to ``timeout_ms``; returns how long it took (ms).
 
         An Arduino Uno resets when its USB serial port is opened and needs
         about 1.6 s to boot, so the first requests go unanswered.  The tries
-        made while waiting are not counted as the drive's.
+        made while waiting are not counted as the drive's.  ``rays`` (the
+        configuration's sensor angles, degrees): the robot's WELCOME must
+        report the same sensors, in the same order, or ConfigError names both.
         """
         started = time.monotonic()
         while True:
             try:
-                self.sense()
+                welcome = self.handshake()
                 break
             except LinkError:
                 if (time.monotonic() - started) * 1000.0 >= timeout_ms:
                     raise LinkError("the robot did not answer within {:g} ms of opening the link "
                                     "(config.link.startup_ms)".format(timeout_ms)) from None
         waited = round((time.monotonic() - started) * 1000.0, 3)
+        if rays is not None:
+            check_rays(rays, welcome)
         self.counters = dict.fromkeys(self.counters, 0)
         self.counters["startup_ms"] = waited
         return waited
@@ -298,6 +347,16 @@ class SimLink(FramedLink):
         reply, self._reply = self._reply, None
         if reply is not None:
             yield frames.unpack_body(reply)
+
+
+def check_rays(rays, welcome: frames.Welcome) -> None:
+    """ConfigError unless the robot's sensors (its WELCOME) are the configuration's ``rays``, in order."""
+    if len(rays) != len(welcome.angles) or any(abs(float(a) - b) > 0.5 for a, b in zip(rays, welcome.angles)):
+        from .config import ConfigError
+
+        raise ConfigError("config.sensors.rays: {} but the robot's firmware reports sensors at {} degrees; "
+                          "give its angles in its order (or build the firmware with TDLAB_N_RAYS and "
+                          "TDLAB_RAY_ANGLES to match)".format([float(a) for a in rays], welcome.angles))
 
 
 def parse_robot(text: str):

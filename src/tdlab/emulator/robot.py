@@ -18,6 +18,7 @@ its measurement time, so its age grows, as a sensor that stopped measuring.
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -41,7 +42,10 @@ class EmulatedRobot:
         start = self.arena.start if start is None else start
         self.state = np.array([float(start[0]), float(start[1]), float(start[2])])
         self.mm_per_unit = 1000.0 / units_per_metre
-        self.core = RobotCore(watchdog_ms)
+        self.angles = [float(a) for a in rays]
+        # A random first session number: a restarted emulator, like a reset Uno reading its EEPROM, never
+        # hands out the number of a session that came before.
+        self.core = RobotCore(watchdog_ms, first_session=int.from_bytes(os.urandom(2), "big"))
         self.stuck_after = stuck_after
         self.executed = 0
         self._t0 = time.monotonic()
@@ -91,7 +95,7 @@ class EmulatedRobot:
                 self._frozen = (distances[0], now)
                 self.on_event("sensor-stuck", ray=1, distance_mm=distances[0])
             distances[0], measured[0] = self._frozen
-        return Sensors(distances, measured, 3 if self.contact else 0)
+        return Sensors(distances, measured, 3 if self.contact else 0, angles=self.angles)
 
     # ------------------------------------------------------------------ the firmware
 
@@ -103,7 +107,7 @@ class EmulatedRobot:
         """Handle one body; the reply body, or None for a refused frame (counted by the core)."""
         now = self.clock()
         frame_type = body[1] if len(body) > 1 else None
-        sensors = self.sensors(now) if frame_type == frames.SENSE else Sensors()
+        sensors = self.sensors(now) if frame_type in (frames.SENSE, frames.HELLO) else Sensors()
         reply, reason, tripped = self.core.on_body(body, now, sensors)
         if tripped:
             self.on_event("watchdog-stop", after_ms=self.core.watchdog_ms, pose=self.pose())
@@ -120,6 +124,8 @@ class EmulatedRobot:
                     self._move(code)
             self.on_event("command", seq=seq, code=code, ttl_ms=ttl, status=frames.ACK_STATUS[status],
                           pose=self.pose(), whiskers=3 if self.contact else 0)
+        elif answer.type == frames.WELCOME:
+            self.on_event("session", session=answer.session, angles=frames.parse_welcome(answer.payload).angles)
         else:
             readings = frames.parse_readings(answer.payload)
             self.on_event("sense", seq=readings.acked_seq, rays=readings.rays, whiskers=readings.whiskers,
