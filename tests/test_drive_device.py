@@ -333,7 +333,9 @@ def test_framed_i2c_drives_to_the_target_through_bus_errors(trained, tmp_path):
     assert result.name == "target" and result.summary["steps"] == len(trained["actions"])
     assert link.counters["bus_errors"] == 4 and robot.reached_target and robot.core.code == 0
     # Replies that were not ready yet were read again, not answered by sending the request again.
-    assert link.counters["stale_answers"] + link.counters["rejected"] > 2 * len(trained["actions"])
+    # (the previous reply, read again, is the robot's older seq: refused as stale_seq)
+    assert link.counters["stale_answers"] + link.counters["stale_seq"] + link.counters["rejected"] > 2 * len(
+        trained["actions"])
     assert link.counters["unanswered"] == 0 and all(s["status"] == "accepted" for s in steps_of(log))
 
 
@@ -473,10 +475,10 @@ def test_external_pose_from_a_fifo_newest_line_wins_and_goes_stale(tmp_path):
 
 def test_the_documented_frame_example():
     """docs/robot-hardware.md's example frame, byte for byte."""
-    body = frames.pack_body(frames.COMMAND, 258, frames.command_payload(1, 100))
-    assert body.hex(" ") == "01 01 01 02 01 00 64 a1 ea"
-    wire = bytes([frames.DELIMITER]) + frames.encode(frames.COMMAND, 258, frames.command_payload(1, 100))
-    assert wire.hex(" ") == "00 06 01 01 01 02 01 04 64 a1 ea 00"
+    body = frames.pack_body(frames.COMMAND, 258, frames.command_payload(1, 100), 7)
+    assert body.hex(" ") == "02 01 00 07 01 02 01 00 64 15 de"
+    wire = bytes([frames.DELIMITER]) + frames.encode(frames.COMMAND, 258, frames.command_payload(1, 100), 7)
+    assert wire.hex(" ") == "00 03 02 01 05 07 01 02 01 04 64 15 de 00"
     assert wire.hex(" ") in (Path(__file__).resolve().parents[1] / "docs" / "robot-hardware.md").read_text()
 
 

@@ -20,6 +20,7 @@
 
 unsigned long stub_millis = 0;
 int stub_pin_level[64];
+volatile uint8_t stub_pin_input[64];
 int stub_servo_us[64];
 StubSerial Serial;
 StubWire Wire;
@@ -76,6 +77,7 @@ int main() {
         } else if (!strcmp(verb, "pin")) {
             sscanf(line, "%*s %lu %lu", &a, &b);
             stub_pin_level[a] = (int)b;
+            stub_pin_input[a] = (uint8_t)(b ? 1 : 0);
             printf("ok\n");
         } else if (!strcmp(verb, "servos")) {
             printf("%d %d\n", stub_servo_us[LEFT_SERVO_PIN], stub_servo_us[RIGHT_SERVO_PIN]);

@@ -11,7 +11,8 @@
  * Modelled: the UART (lockstep: bytes fed at the baud rate, honouring the UART's XON/XOFF), every digital
  * pin's edges with their emulated time (servo pulses), inputs driven by the test (whiskers), HC-SR04s
  * (--sonar: on the trigger's falling edge the echo pin goes high after 200 us for 2*d/343 m/s, or 38 ms
- * for "no echo", as the module does), and an I2C master (simavr's TWI messages).
+ * for "no echo", as the module does), and an I2C master (simavr's TWI messages, with the statuses
+ * simavr 1.6 gets wrong set by the harness: see twi_status_interrupt).
  *
  * Lockstep requests (pins are Arduino numbers: 0-7 PORTD, 8-13 PORTB, 14-19 PORTC = A0-A5):
  *   run MS             advance emulated time by MS milliseconds (fractions allowed) -> "ok T_US"
@@ -27,6 +28,7 @@
  * Build: cc -O2 -I/usr/include/simavr firmware/sim/tdlab_sim.c -lsimavr -lsimavrparts -lelf -lpthread -lutil
  */
 #include <signal.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -173,18 +175,43 @@ static void on_twi_out(struct avr_irq_t *irq, uint32_t value, void *param) {
 static uint8_t twsr(void) { return avr->data[0xB9] & 0xF8; }
 
 #define TWI_BYTE_US 100.0 /* one byte at 100 kHz is 90 µs; the slave's interrupt runs in it */
+#define TWI_VECTOR 24     /* TWI_vect on the ATmega328P */
+
+/*
+ * simavr 1.6, worked around.  As a slave the ATmega gets a master's START and bytes as simavr TWI
+ * messages, but (1) a START with the write flag also hands its data field to the slave as a received
+ * byte (status 0x80 right after 0x60), so the harness sends the first byte in the START message;
+ * (2) a STOP leaves the status at 0x60 (0xA8 without the write flag) instead of 0xA0, so Wire.onReceive
+ * would never run; (3) nothing raises the status of the next byte a master reads (0xB8) or of its final
+ * NACK (0xC0).  For (2) and (3) the harness does what the hardware does: it sets TWSR's status and
+ * raises the TWI interrupt itself.
+ */
+/* One byte's time on the bus: the firmware's interrupt runs within it (about 15 µs after the status). */
+static void twi_settle(void) { run_us(TWI_BYTE_US); }
+
+static void twi_status_interrupt(uint8_t status) {
+    avr->data[0xB9] = (uint8_t)((avr->data[0xB9] & 0x07) | status);
+    for (int i = 0; i < avr->interrupts.vector_count; i++) {
+        if (avr->interrupts.vector[i]->vector == TWI_VECTOR) {
+            avr_raise_interrupt(avr, avr->interrupts.vector[i]);
+            return;
+        }
+    }
+}
 
 static int i2c_write(int address, const uint8_t *data, size_t n) {
     twi_acked = 0;
-    avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_START | TWI_COND_ADDR | TWI_COND_WRITE, address, 0));
-    run_us(TWI_BYTE_US);
+    if (n == 0) return 0;
+    avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_START | TWI_COND_ADDR | TWI_COND_WRITE, address, data[0]));
+    twi_settle();
     if (!twi_acked) return 0;
-    for (size_t i = 0; i < n; i++) {
+    twi_settle(); /* the first byte (see above) */
+    for (size_t i = 1; i < n; i++) {
         avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_WRITE, address, data[i]));
-        run_us(TWI_BYTE_US);
+        twi_settle();
     }
-    avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_STOP, address, 0));
-    run_us(TWI_BYTE_US);
+    twi_status_interrupt(0xA0); /* STOP: simavr 1.6 would leave 0x60 */
+    twi_settle();
     return 1;
 }
 
@@ -192,23 +219,16 @@ static size_t i2c_read(int address, uint8_t *out, size_t n) {
     size_t got = 0;
     twi_read_ready = 0;
     avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_START | TWI_COND_ADDR, address, 0));
-    run_us(TWI_BYTE_US);
+    twi_settle(); /* status 0xA8: the firmware's onRequest fills its reply, the first byte goes out */
     for (size_t i = 0; i < n; i++) {
-        if (!twi_read_ready) {
-            avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_READ | TWI_COND_ACK, address, 1));
-            run_us(TWI_BYTE_US);
+        if (i > 0) {
+            twi_status_interrupt(i + 1 < n ? 0xB8 : 0xC0); /* master ACKs a byte, NACKs the last */
+            twi_settle();
         }
         if (!twi_read_ready) break;
         out[got++] = twi_read_byte;
         twi_read_ready = 0;
-        if (i + 1 < n) {
-            avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_ACK, address, 1));
-            run_us(TWI_BYTE_US);
-        }
     }
-    avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_ACK, address, 0));
-    avr_raise_irq(twi_input, avr_twi_irq_msg(TWI_COND_STOP, address, 0));
-    run_us(TWI_BYTE_US);
     return got;
 }
 
@@ -229,14 +249,28 @@ static void print_hex(const uint8_t *data, size_t n) {
     printf("\n");
 }
 
+/* simavr's messages go to stderr: stdout carries the answers only. */
+static void log_to_stderr(struct avr_t *a, const int level, const char *format, va_list ap) {
+    (void)a;
+    if (level <= LOG_WARNING) vfprintf(stderr, format, ap);
+}
+
 static volatile sig_atomic_t stopping = 0;
 static void on_signal(int s) { (void)s; stopping = 1; }
 
 static void run_pty(void) {
     static uart_pty_t pty;
     struct timespec t0, t;
+    char link[64];
+    /* uart_pty prints its own notes on stdout: send them to stderr, so that our first line is the path */
+    fflush(stdout);
+    int saved = dup(1);
+    dup2(2, 1);
     uart_pty_init(avr, &pty);
     uart_pty_connect(&pty, '0');
+    fflush(stdout);
+    dup2(saved, 1);
+    close(saved);
     printf("%s\n", pty.pty.slavename);
     fflush(stdout);
     signal(SIGTERM, on_signal);
@@ -244,15 +278,24 @@ static void run_pty(void) {
     clock_gettime(CLOCK_MONOTONIC, &t0);
     while (!stopping) {
         run_us(1000.0);
-        /* wall-clock pace: never ahead of real time, so the computer's timeouts mean what they say */
+        /* wall-clock pace: never ahead of real time (on a loaded machine it falls behind: the firmware's
+           times are emulated time, the computer's timeouts wall-clock time) */
         for (;;) {
             clock_gettime(CLOCK_MONOTONIC, &t);
             double wall_us = (t.tv_sec - t0.tv_sec) * 1e6 + (t.tv_nsec - t0.tv_nsec) / 1e3;
-            if (wall_us >= now_us()) break;
+            if (wall_us >= now_us() || stopping) break;
             usleep(200);
         }
     }
-    uart_pty_stop(&pty);
+    /* uart_pty_connect made /tmp/simavr-uart0 point to our terminal: remove it if it still does.
+       (uart_pty_stop is not called: its thread may sit in select() for good; exiting ends it.) */
+    ssize_t n = readlink("/tmp/simavr-uart0", link, sizeof link - 1);
+    if (n > 0) {
+        link[n] = 0;
+        if (!strcmp(link, pty.pty.slavename)) unlink("/tmp/simavr-uart0");
+    }
+    fflush(stdout);
+    _exit(0);
 }
 
 int main(int argc, char **argv) {
@@ -273,6 +316,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: tdlab_sim [--pty] [--sonar TRIG:ECHO ...] FIRMWARE.elf\n");
         return 2;
     }
+    avr_global_logger_set(log_to_stderr);
     elf_firmware_t firmware;
     memset(&firmware, 0, sizeof firmware);
     if (elf_read_firmware(elf, &firmware) != 0) {

@@ -10,7 +10,7 @@
  *   USB serial at 115200 baud: COBS frames delimited by 0x00, checked by CRC-16/XMODEM.
  *
  * The I2C callbacks only copy bytes; loop() runs the frames, ends motions on time (millis(), no
- * delay(); a sensor's pulseIn() holds loop() for up to 25 ms, so no ping starts within 26 ms of a
+ * delay(); a sensor's ping holds loop() for up to 25 ms, so no ping starts within 26 ms of a
  * motion's end or the watchdog's deadline) and enforces the watchdog: no valid command for TDLAB_WATCHDOG_MS (500 ms)
  * detaches the servos once the running motion (at most 600 ms) has ended, so a crashed or
  * unplugged computer cannot leave the robot driving.
@@ -132,7 +132,7 @@ static void apply_servos(void) {
     apply_servo(right_servo, RIGHT_SERVO_PIN, attached_right, r);
 }
 
-/* Whether a ping (up to ECHO_TIMEOUT_US of pulseIn) started now would end after the robot's next deadline. */
+/* Whether a ping (up to ECHO_TIMEOUT_US) started now would end after the robot's next deadline. */
 static int deadline_near(uint32_t now) {
     uint32_t margin = ECHO_TIMEOUT_US / 1000UL + 1;
     if (robot.moving && tdlab_reached(now + margin, robot.motion_end)) return 1;
@@ -140,11 +140,30 @@ static int deadline_near(uint32_t now) {
     return 0;
 }
 
+/*
+ * The width of the echo pulse on `pin` (µs), 0 if none ended within `timeout_us` of the call.
+ * Timed with micros() (Timer0, which counts on while interrupts run), not pulseIn(), which counts its
+ * own loop turns and reads 0.6 % short, 2.5 % when the servo or serial interrupts fall inside the echo.
+ */
+static unsigned long echo_width_us(uint8_t pin, unsigned long timeout_us) {
+    volatile uint8_t *in = portInputRegister(digitalPinToPort(pin));
+    uint8_t mask = digitalPinToBitMask(pin);
+    unsigned long start = micros(), rose;
+    while (*in & mask)  /* a previous echo still high */
+        if (micros() - start >= timeout_us) return 0;
+    while (!(*in & mask))
+        if (micros() - start >= timeout_us) return 0;
+    rose = micros();
+    while (*in & mask)
+        if (micros() - start >= timeout_us) return 0;
+    return micros() - rose;
+}
+
 static void read_sensors(void) {
     sensors.whiskers = (uint8_t)((digitalRead(LEFT_WHISKER_PIN) == LOW ? 1 : 0) |
                                  (digitalRead(RIGHT_WHISKER_PIN) == LOW ? 2 : 0));
 #if TDLAB_N_RAYS > 0
-    /* one sensor per call, in turn, so that they never hear each other's echoes; pulseIn() holds
+    /* one sensor per call, in turn, so that they never hear each other's echoes; a ping holds
        loop() for up to ECHO_TIMEOUT_US (25 ms); the 64-byte serial buffer holds what arrives meanwhile,
        since the computer sends one short frame and waits for its answer */
     static uint8_t next = 0;
@@ -155,7 +174,7 @@ static void read_sensors(void) {
         digitalWrite(TRIGGER_PINS[next], HIGH);
         delayMicroseconds(10);
         digitalWrite(TRIGGER_PINS[next], LOW);
-        unsigned long echo_us = pulseIn(ECHO_PINS[next], HIGH, ECHO_TIMEOUT_US);
+        unsigned long echo_us = echo_width_us(ECHO_PINS[next], ECHO_TIMEOUT_US);
         uint32_t mm = (uint32_t)(echo_us * 343UL / 2000UL);
         sensors.distance_mm[next] = echo_us == 0 ? TDLAB_NO_ECHO : (mm > MAX_RANGE_MM ? TDLAB_OUT_OF_RANGE : (uint16_t)mm);
         sensors.measured_ms[next] = millis(); /* loop() reads its clock after this: ages are never negative */
@@ -234,7 +253,7 @@ void loop(void) {
         } else {
             tdlab_sensors on_bus = sensors; /* a 32-byte read holds TDLAB_MAX_I2C_RAYS rays */
             if (on_bus.n_rays > TDLAB_MAX_I2C_RAYS) on_bus.n_rays = TDLAB_MAX_I2C_RAYS;
-            size_t m = tdlab_robot_on_body(&robot, body, n, now, &on_bus, reply);
+            size_t m = tdlab_robot_on_body(&robot, body, n, now, body[1] == TDLAB_SENSE ? &on_bus : &sensors, reply);
             remember_session();
             noInterrupts();
             for (uint8_t i = 0; i < m && i < 32; i++) i2c_reply[i] = reply[i];

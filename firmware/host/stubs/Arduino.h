@@ -22,6 +22,16 @@ inline int digitalRead(uint8_t pin) { return stub_pin_level[pin]; }
 inline void digitalWrite(uint8_t, uint8_t) {}
 inline void delayMicroseconds(unsigned int) {}
 inline unsigned long pulseIn(uint8_t, uint8_t, unsigned long) { return 0; }
+/* micros() runs on by 1 ms a call, so that a wait for an echo that never comes times out */
+inline unsigned long micros() {
+    static unsigned long t = 0;
+    return t += 1000;
+}
+/* a pin's input register: one byte per pin, bit 0 its level (set with stub_pin_level by sketch_host) */
+extern volatile uint8_t stub_pin_input[64];
+inline uint8_t digitalPinToPort(uint8_t pin) { return pin; }
+inline uint8_t digitalPinToBitMask(uint8_t) { return 1; }
+inline volatile uint8_t *portInputRegister(uint8_t port) { return &stub_pin_input[port]; }
 inline void noInterrupts() {}
 inline void interrupts() {}
 
