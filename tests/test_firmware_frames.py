@@ -291,3 +291,66 @@ def test_watchdog_motions_duplicates_and_ttl_of_the_core():
     assert core.tick(2600) and core.pulses() == (0, 0)  # it ends at 600 ms, and the watchdog detaches then
     assert not core.tick(5000)  # a detached robot has nothing to stop
     assert core.watchdog_stops == 2
+
+
+class ScriptedLink:
+    """A framed link whose robot answers are scripted: each request gets the answers ``script`` makes for it."""
+
+    def __new__(cls, script):
+        from tdlab.device.links import FramedLink
+
+        class Link(FramedLink):
+            def _send(self, body):
+                self.sent_bodies.append(frames.unpack_body(body))
+
+            def _answers(self, deadline):
+                yield from script(self, self.sent_bodies[-1])
+
+        link = Link(ack_timeout_ms=5, retries=1, stop_code=0)
+        link.sent_bodies = []
+        return link
+
+
+def test_the_python_link_opens_a_session_and_refuses_stale_answers():
+    from tdlab.device.links import LinkError
+
+    robot = RobotCore(500, first_session=300)
+    old = []  # the robot's answers of an earlier session, replayed by a second writer
+    last = []
+
+    def script(link, request):
+        body = frames.pack_body(request.type, request.seq, request.payload, request.session)
+        answer = robot.on_body(body, 0, Sensors(angles=[-90, 0, 90]))[0]
+        for replayed in old:
+            yield replayed
+        if request.type == frames.COMMAND and last:
+            yield last[-1]  # the robot's previous answer, read again: its seq is not newer
+        if answer is not None:
+            last.append(frames.unpack_body(answer))
+            yield last[-1]
+
+    link = ScriptedLink(script)
+    welcome = link.handshake()
+    assert link.session == 300 and welcome.angles == [-90, 0, 90] and welcome.watchdog_ms == 500
+    assert link.command(1, 200) == frames.ACCEPTED
+    old.append(frames.unpack_body(frames.pack_body(frames.ACK, 7, frames.ack_payload(link.seq, frames.ACCEPTED), 299)))
+    assert link.sense().acked_seq == (link.seq - 1) & 0xFFFF
+    assert link.counters["stale_session"] == 1
+    assert link.command(2, 200) == frames.ACCEPTED  # the READINGS of before, read again: stale seq
+    assert link.counters["stale_session"] == 2 and link.counters["stale_seq"] == 2
+    old[:] = []
+    # A robot that was reset under the link (a new session of its own) answers nothing the link accepts.
+    robot.on_body(frames.pack_body(frames.HELLO, 1, frames.hello_payload(5)), 0, Sensors())
+    with pytest.raises(LinkError, match="no valid answer"):
+        link.command(1, 200)
+
+
+def test_check_rays_names_both_sides():
+    from tdlab.device.config import ConfigError
+    from tdlab.device.links import check_rays
+
+    welcome = frames.parse_welcome(frames.welcome_payload(1, 500, 2, [-90, -45, 0, 45, 90]))
+    check_rays([-90, -45.0, 0, 45, 90], welcome)
+    for rays in ([-60, 0, 60], [90, 45, 0, -45, -90]):
+        with pytest.raises(ConfigError, match=r"config.sensors.rays: .* reports sensors at \[-90, -45, 0, 45, 90\]"):
+            check_rays(rays, welcome)
