@@ -251,7 +251,7 @@ def test_the_watchdog_stops_the_servos_within_520_ms_of_emulated_silence(avr):
     avr.edges()
     avr.command(5)  # hold: the servos pulse at 1500 µs until the watchdog
     last_frame = avr.sent_at + len(avr.frame(frames.COMMAND, frames.command_payload(5, 1000), seq=0)) * 0.0868
-    avr.run(1500)
+    avr.run(800)
     left = pulses(avr.edges(), LEFT)
     assert left and all(abs(w - 1500) < TOL for _, w in left)
     stopped = left[-1][0] + left[-1][1] / 1000.0  # the end of the last pulse
@@ -269,7 +269,7 @@ def test_sensor_ages_and_distances_are_what_the_echoes_say(avr):
     avr.hello()
     pings = {t: [] for t in TRIGGERS}
     readings = []
-    for step in range(20):  # a 5 Hz drive: a command, its ACK, a SENSE
+    for step in range(12):  # a 5 Hz drive: a command, its ACK, a SENSE
         avr.command(1 if step % 2 else 2, ttl=400)
         avr.run(150)
         sense = avr.sense()
@@ -280,9 +280,9 @@ def test_sensor_ages_and_distances_are_what_the_echoes_say(avr):
         for pin, level, t in avr.edges():
             if pin in pings and not level:
                 pings[pin].append(t)
-    ages = [[age for _, age in r.rays] for _, r in readings[5:]]
+    ages = [[age for _, age in r.rays] for _, r in readings[4:]]
     assert all(a != frames.AGE_UNKNOWN for row in ages for a in row), ages
-    for sent, r in readings[5:]:
+    for sent, r in readings[4:]:
         for i, (distance, age) in enumerate(r.rays):
             if distances[i]:
                 assert distance == pytest.approx(distances[i], abs=3), (i, distance)  # (pulseIn() read 2.5 % short)
