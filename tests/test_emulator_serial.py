@@ -56,6 +56,8 @@ class Emulator:
     """``tdlab emulate-robot`` in a child process; ``device`` is the path it printed first."""
 
     def __init__(self, tmp_path, *options):
+        if "--rays" not in options:  # the preset's 3 rays, as the policies and configurations here
+            options = ("--rays", "-60,0,60", *options)
         self.log_path = tmp_path / "emulator.jsonl"
         self.process = subprocess.Popen([sys.executable, "-m", "tdlab.cli", "emulate-robot", "--log",
                                          str(self.log_path), *options], stdout=subprocess.PIPE,
@@ -124,6 +126,19 @@ def test_the_trained_policy_drives_the_emulated_robot_to_the_target(trained, tmp
     assert summary["pose"] == pytest.approx(commands[-2]["pose"], abs=1e-6)
     for step in steps:
         assert set(step) >= {"t", "raw", "faults", "observation", "state", "action", "code", "latency_ms", "pose"}
+
+
+def test_a_configuration_whose_rays_are_not_the_robots_sensors_is_refused_at_the_handshake(trained, tmp_path):
+    """The robot names its sensors when the session opens: 3 configured rays against its 5 is exit 2, no step."""
+    emulator = Emulator(tmp_path, "--rays", "-90,-45,0,45,90")  # the firmware's default build
+    try:
+        log = tmp_path / "steps.jsonl"
+        status = run_drive(trained["policy"], emulator.device, log, "--config", patient_config(tmp_path))
+    finally:
+        events = emulator.stop()
+    assert status == device_drive.BAD_INPUT
+    assert not log.exists()  # a refused start writes no file
+    assert not [e for e in events if e["event"] == "command" and e["code"] != 0]  # it never moved
 
 
 def test_a_silent_robot_ends_the_drive_within_one_watchdog_period(trained, tmp_path):

@@ -490,7 +490,10 @@ def emulate_robot(
     faults: List[str] = typer.Option([], "--fault",
                                      help="silent-after:N, corrupt:P or sensor-stuck:N; repeatable."),
     log_file: Optional[Path] = typer.Option(None, "--log", help="Write every event as a JSON line to this new file."),
-    rays: str = typer.Option("-60,0,60", "--rays", help="Ray angles in degrees, comma-separated."),
+    rays: str = typer.Option("-90,-45,0,45,90", "--rays",
+                             help="Ray angles in degrees, comma-separated, right to left (default: the thesis "
+                                  "robot's five sensors, as the firmware's default build and the drive's default "
+                                  "configuration have them)."),
     units_per_metre: float = typer.Option(100.0, "--units-per-metre", help="Arena px per metre (rays are sent in mm)."),
     watchdog_ms: int = typer.Option(500, "--watchdog-ms", help="Stop the servos after this long without a command."),
     seed: int = typer.Option(0, "--seed", help="Seed of the corrupt:P fault's random bit flips."),

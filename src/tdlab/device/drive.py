@@ -358,7 +358,8 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         else:
             pose = DeadReckoning(config.start, config.moves)
         if kind != "i2c" or config.i2c_mode == "framed":  # one-byte I²C has no answers to wait for
-            link.wait_ready(config.startup_ms)
+            # The robot's WELCOME names its sensors: a configuration that reads them at other angles is refused.
+            link.wait_ready(config.startup_ms, rays=config.rays if config.sensor_source == "link" else None)
     except (ConfigError, PolicyError, MissingPackage, ValueError, PoseError) as exc:
         _close_all(sensors, pose, link, log)
         print("error: {}".format(exc), file=sys.stderr)
