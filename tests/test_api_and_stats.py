@@ -87,3 +87,20 @@ def test_a_run_and_its_summary_never_import_scipy_stats(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip().splitlines()[-1] == "False"
     assert (tmp_path / "run" / "summary.csv").is_file()
+
+
+def test_redrawing_a_linear_cartpole_folder_never_loads_numba_or_scipy_stats(tmp_path):
+    """``tdlab plot`` of a Study-1-like folder draws from its tables alone: no engine, no scipy.stats."""
+    import subprocess
+    import sys
+
+    tdlab.run(tiny_linear_study(episodes=3, seeds=2, test_episodes=1), out=tmp_path / "run", plots=False)
+    check = ("import runpy, sys; sys.argv = ['tdlab', 'plot', sys.argv[1]]\n"
+             "try:\n    runpy.run_module('tdlab.cli', run_name='__main__')\nexcept SystemExit as exit:\n"
+             "    assert not exit.code, exit.code\n"
+             "print(sorted(m for m in ('numba', 'scipy.stats', 'tdlab.engine.agents') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", check, str(tmp_path / "run")], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "run" / "plots" / "learning_curves.png").is_file()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tdlab.envs import cartpole, chain, cliff_walking, mountain_car, robot
+from importlib import import_module
 
 OBSERVATION_LABELS: dict[str, list[str]] = {
     "CartPole": ["cart position x (m)", "cart velocity ẋ (m/s)", "pole angle θ (rad)", "pole angular velocity θ̇ (rad/s)"],
@@ -10,20 +10,22 @@ OBSERVATION_LABELS: dict[str, list[str]] = {
 }
 
 
-#: Each environment module names its own actions; this maps environment families to them.
-ACTION_NAMES: dict[str, list[str]] = {
-    "CartPole": list(cartpole.ACTION_NAMES),
-    "MountainCar": list(mountain_car.ACTION_NAMES),
-    "MountainCarHills": list(mountain_car.ACTION_NAMES),
-    "Chain": list(chain.ACTION_NAMES),
-    "CollisionAvoidance": list(robot.ACTION_NAMES),
-    "CliffWalking": list(cliff_walking.ACTION_NAMES),
+#: Each environment module names its own actions (``ACTION_NAMES``); the module of each family, imported
+#: when its names are asked for (the kernels' modules import numba, which a figure without actions never needs).
+ACTION_MODULES: dict[str, str] = {
+    "CartPole": "tdlab.envs.cartpole",
+    "MountainCar": "tdlab.envs.mountain_car",
+    "MountainCarHills": "tdlab.envs.mountain_car",
+    "Chain": "tdlab.envs.chain",
+    "CollisionAvoidance": "tdlab.envs.robot",
+    "CliffWalking": "tdlab.envs.cliff_walking",
 }
 
 
 def action_names(env_id: str, n_actions: int) -> list[str]:
     """Names of an environment's actions (``action a`` where unknown)."""
-    names = ACTION_NAMES.get(_family(env_id))
+    module = ACTION_MODULES.get(_family(env_id))
+    names = None if module is None else list(import_module(module).ACTION_NAMES)
     if names is None or len(names) != n_actions:
         return [f"action {a}" for a in range(n_actions)]
     return names

@@ -24,7 +24,6 @@ def snapshot_figure_name(configuration) -> str:
 def plot_mountain_car_linear(results, configurations, folder: Path, title: str = "", hints: dict | None = None,
                              skipped: dict | None = None) -> list[Path]:
     """The figures if every configuration is a linear learner on a mountain car; otherwise none."""
-    from tdlab.engine.agents import observation_bounds
     from tdlab.envs.compiled import COMPILED_ENVS, MOUNTAIN_CAR
     from tdlab.envs.labels import observation_labels
     from tdlab.plots.style import NoData
@@ -41,6 +40,8 @@ def plot_mountain_car_linear(results, configurations, folder: Path, title: str =
     files = [plot_steps_per_episode(figure_rows(results, "steps_per_episode"), results.agents, folder / "steps_per_episode.png", title,
                                     cap if all((s.env.max_episode_steps or cap) == cap for s in studies) else None,
                                     shown)]
+    from tdlab.engine.agents import observation_bounds  # the engine (numba): only for these figures
+
     low, high, _ = observation_bounds(first)
     labels = observation_labels(first.env.id, 2)
     files.append(plot_cost_to_go(results, configurations, folder / "cost_to_go.png", low, high, labels, title))

@@ -21,16 +21,18 @@ no caller loads every row unless it asks for the whole table.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from tdlab.engine.agents import Agent
 from tdlab.engine.records import EpisodeLog
 from tdlab.experiment.study import Configuration
+
+if TYPE_CHECKING:  # the agents' module loads numba: reading a run folder never needs it
+    from tdlab.engine.agents import Agent
 from tdlab.results.episodes_schema import episodes_schema, frame_table, with_pandas_metadata
 from tdlab.results.tables import _key_columns, agent_frame, episode_layout, ordered
 

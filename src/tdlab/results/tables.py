@@ -14,14 +14,19 @@ The episodes table is written slice by slice from the log's spill
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 
 import numpy as np
 import pandas as pd
 
-from tdlab.engine.agents import Agent, EpisodeLog
+from tdlab.engine.records import EpisodeLog
 from tdlab.experiment.study import Configuration, readable
 from tdlab.results.stats import summarize
+
+if TYPE_CHECKING:  # the agents' module loads numba: reading a run folder never needs it
+    from tdlab.engine.agents import Agent
 
 #: Share of the last training episodes that measures final performance.
 FINAL_SHARE = 0.10
