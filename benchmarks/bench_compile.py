@@ -48,13 +48,17 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+#: What else a preset needs to run at two episodes (its snapshots are later episodes).
+SMALL_RUN = {"sb-mountain-car-tiles-cost-to-go": ["--set", "snapshots=[1]"]}
+
+
 def run_once(preset: str, cache: Path, out: Path) -> dict:
     """One small run: its command's wall and CPU seconds, and ``compile_seconds`` from run.json."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
     started = time.perf_counter()
     child = subprocess.Popen([sys.executable, "-m", "tdlab.cli", "run", preset, "--set", "seeds=1",
-                              "--set", "episodes=2", "--set", "test_episodes=1", "--no-plots", "--out", str(out),
-                              "--force"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                              "--set", "episodes=2", "--set", "test_episodes=1", *SMALL_RUN.get(preset, []),
+                              "--no-plots", "--out", str(out), "--force"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     stderr = child.stderr.read()
     _, status, usage = os.wait4(child.pid, 0)
     child.returncode = os.waitstatus_to_exitcode(status)

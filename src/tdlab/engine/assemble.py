@@ -1,8 +1,8 @@
 """Assemble the kernel of a combination of parts: write its module once, import it, let numba cache it.
 
 The module is the chosen parts' bindings (``from <part module> import <fn> as
-<contract name>`` and the constants) followed by the loop of
-:mod:`tdlab.engine.loop`.  It is written into
+<contract name>``, the constants, and a view function per role: agent i's
+tuple of the part's arrays) followed by the loop of :mod:`tdlab.engine.loop`.  It is written into
 numba's cache folder (which is keyed by tdlab's source fingerprint, see
 :mod:`tdlab._compile_cache`), under a name made from the combination and a hash
 of its text, so numba's on-disk cache of it stays valid from one run to the
@@ -33,6 +33,12 @@ LOOP_MARKER = "# LOOP:"
 _ASSEMBLED: dict[str, ModuleType] = {}
 
 
+def _views(role: str, n_arrays: int) -> str:
+    """Agent i's tuple of a part's arrays; inlined at numba IR level (it returns arrays: see the parts' note)."""
+    items = "".join(f"arrays[{j}][i], " for j in range(n_arrays))
+    return f"\n\n@njit(cache=True, inline=\"always\")\ndef {role}_views(arrays, i):\n    return ({items})\n"
+
+
 def _bindings(part: Part) -> list[str]:
     names = CONTRACT[part.role]
     return [f"from {part.module} import {part.binding(name)} as {name}" for name in names]
@@ -47,7 +53,10 @@ def source(parts: PartSet, n_stats: int) -> str:
     for part in parts.roles:
         lines += _bindings(part)
     lines += ["", f"N_STATS = {int(n_stats)}"]
-    return "\n".join(lines) + "\n\n\n" + body
+    text = "\n".join(lines) + "\n"
+    for part in (parts.scale, parts.encoder, parts.learner, parts.rule):
+        text += _views(part.role, part.n_arrays)
+    return text + "\n\n" + body
 
 
 STEP_FUNCTIONS = '''

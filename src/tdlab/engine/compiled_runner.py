@@ -86,6 +86,8 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     diverged_at = log.diverged_at[rows].copy()
     step = max(1, -(-total // chunks))
     blocks = thread_blocks(n, numba.get_num_threads())
+    # Each thread's working arrays, made once (numpy) and lent to its agents in turn by the kernel.
+    works = [(block, kernel.work_arrays(w, encoder_arrays, obs_dim, block, rng)) for block in blocks]
     n_stats = len(env.stats)
 
     def run_chunk(start: int, stop: int) -> int:
@@ -96,11 +98,11 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         length = np.zeros((n, width), dtype=np.int64)
         eps_out = np.full((n, width), np.nan)
         stats_out = np.full((n, width, n_stats), np.nan)
-        run_blocks(blocks, lambda block: kernel.run_population(
+        run_blocks(works, lambda work: kernel.run_population(
             start, stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
             scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w,
             gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
-            rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, block, n_total,
+            rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, work[0], n_total, *work[1],
         ))  # fmt: skip
         if width == 0:
             return 0

@@ -33,8 +33,8 @@ def thread_blocks(n_agents: int, n_threads: int) -> list[np.ndarray]:
 _POOL: dict[int, ThreadPoolExecutor] = {}
 
 
-def run_blocks(blocks: list[np.ndarray], run: Callable[[np.ndarray], None]) -> None:
-    """``run(block)`` for every block, the blocks at once on threads (the last in the calling thread).
+def run_blocks(blocks: list, run: Callable[[object], None]) -> None:
+    """``run(block)`` for every block (or block and its working arrays), at once on threads (the last in this one).
 
     ``run`` calls a ``nogil`` kernel, so the threads run in parallel; the pool
     of threads is made once per size and kept.  An error in any block is raised

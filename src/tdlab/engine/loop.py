@@ -12,7 +12,7 @@ features, learner or rule.
 
 The names the loop calls, by role (the contracts are in :mod:`tdlab.engine.parts`; the
 allocators ``make_input``, ``trace_new`` and ``rule_scratch`` are plain numpy functions,
-called by the Python loop over agents, ``run_population``):
+called by :func:`work_arrays` before the kernel runs):
 
 - environment: ``env_reset``, ``env_step``, ``env_stats_reset``,
   ``env_stats_update`` and the constant ``N_STATS``;
@@ -24,6 +24,9 @@ called by the Python loop over agents, ``run_population``):
   ``update(w, a, phi, alpha, delta, L)``, and its eligibility traces
   ``trace_new(w, used)`` → Z, ``trace_clear(Z)``, ``trace_visit(Z, w, a, phi, replacing)``,
   ``trace_update(w, Z, alpha, delta, decay, L)``, ``trace_dutch(Z, w, a, phi, alpha, decay)``;
+- ``scale_views``/``encoder_views``/``learner_views``/``rule_views(arrays, i)``: agent i's
+  tuple out of the population's stacked arrays (written by the assembler for each part's
+  number of arrays, inlined at numba IR level);
 - rule: ``rule_scratch(n_actions)`` → its scratch S, ``episode_start(trace_clear, S, Z)``
   (traces and scratch at the start of an episode), ``rule_values(values, w, R, S, phi, L, q)``
   (the behaviour's q(s, ·)), ``learn(value, values, update, trace_visit, trace_update,
@@ -66,6 +69,25 @@ from tdlab.learners.tabular import (  # noqa: F401
 
 N_STATS = 0
 
+
+@njit(cache=True, inline="always")
+def scale_views(arrays, i):
+    return ()
+
+
+@njit(cache=True, inline="always")
+def encoder_views(arrays, i):
+    return (arrays[0][i], arrays[1][i], arrays[2][i])
+
+
+@njit(cache=True, inline="always")
+def learner_views(arrays, i):
+    return ()
+
+
+@njit(cache=True, inline="always")
+def rule_views(arrays, i):
+    return ()
 # END PARTS
 
 
@@ -79,140 +101,152 @@ from tdlab.exploration.schedules import VISITS, epsilon_at  # noqa: E402
 from tdlab.learners.td import choose, epsilon_greedy  # noqa: E402
 
 
-@njit(cache=True, _nrt=False, nogil=True)
-def run_agent(
-    ep_start, ep_stop, n_train, every, n_eval, max_steps, env_params, obs_dim, N, F, L, R, w,
-    gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
-    rng, eval_rng, ret, disc_ret, length, eps_out, stats_out,
-    state, obs, S, x, x_next, q, q_next, stats, scratch, Z,
-):  # fmt: skip
-    """Run episodes ``[ep_start, ep_stop)`` of one agent; return the divergence episode or −1.
+def work_arrays(w, encoder_arrays, obs_dim, block, rng):
+    """The arrays the kernel works in for the agents of ``block`` (one thread's), made once per run (numpy).
 
-    Episode ``e``'s records go to index ``e − ep_start`` of ``ret``, ``disc_ret``,
-    ``length``, ``eps_out`` and ``stats_out`` (the chunk's window).  Evaluation
-    episodes draw from ``eval_rng``, so training is the same with or without
-    them; the test phase continues the agent's own stream ``rng``.
-
-    Compiled without numba's reference counting (``_nrt=False``): the caller
-    allocates every array this loop uses (the environment's ``state``, the
-    observation, the scaled observation ``S``, the learner's inputs ``x`` and
-    ``x_next``, the action values ``q`` and ``q_next``, the statistics, the
-    rule's scratch and the eligibility traces ``Z``), so the
-    loop allocates nothing, and passing an array to a part costs no atomic
-    increment and decrement of its count in the loop (they were a third of a
-    tabular step's time).
+    The learner's inputs ``x`` and ``x_next`` are each agent's (the encoder's
+    ``make_input``; rows of one array, padded to the longest: tilings may
+    differ between agents, and ``encode`` reads only its own part).  The rest
+    (the environment's state, the observation, s, q, the statistics, the
+    rule's scratch, the traces, and an agent's private copies of its random
+    streams) have the kernel's shape and are lent to the block's agents in
+    turn: every episode writes them before reading them (``env_reset``,
+    ``scale_obs``, ``rule_values``, ``env_stats_reset``, and the rule's
+    ``episode_start``, which resets its scratch and the traces).  Plain numpy,
+    as the parts' allocators: compiled, each cost a numba compilation per
+    kernel.
     """
-    n_actions = w.shape[0]
-    by_visits = alpha_kind == VISITS
-    diverged = -1
-    for e in range(ep_start, ep_stop):
-        phase, k = episode_slot(e, n_train, every, n_eval)
-        training = phase == TRAIN
-        stream = eval_rng if phase == EVAL else rng
-        epsilon = epsilon_at(eps_kind, eps_params, k) if training else 0.0
-        alpha = 0.0 if by_visits else epsilon_at(alpha_kind, alpha_params, k)  # α follows its schedule too
-        env_reset(env_params, state, obs, stream)
-        if N_STATS > 0:
-            env_stats_reset(env_params, state, stats)
-        episode_start(trace_clear, scratch, Z)  # traces: z = 0 at the start of every episode
-        phi = encode(scale_obs(obs, N, S), F, x, training)  # learning: new tiles may enter the table
-        rule_values(values, w, R, scratch, phi, L, q)
-        a = choose(q, epsilon, training, stream)
-        G = 0.0
-        G_discounted = 0.0
-        discount = 1.0
-        t = 0
-        while True:
-            reward, terminated = env_step(env_params, state, a, obs)
-            if N_STATS > 0:
-                env_stats_update(env_params, state, terminated, stats)
-            t += 1
-            G += reward
-            G_discounted += discount * reward
-            discount *= gamma
-            truncated = (not terminated) and t >= max_steps
-            phi_next = encode(scale_obs(obs, N, S), F, x_next, training and not terminated)
-            rule_values(values, w, R, scratch, phi_next, L, q_next)
-            a_next = 0
-            if training:
-                if CHOOSES_NEXT_FIRST and not terminated:
-                    a_next = epsilon_greedy(q_next, epsilon, rng)
-                ends = terminated or (truncated and truncation_ends)  # learner.truncation: terminal
-                # The rule's update, with q(S', ·) refreshed for the weights it moved.
-                delta = learn(value, values, update, trace_visit, trace_update, trace_dutch, w, R, scratch, Z, L,
-                              a, phi, phi_next, q, q_next, a_next, reward, gamma, ends, alpha, epsilon, rng)
-                if not abs(delta) < np.inf:  # NaN or ±inf: the weights diverged (nothing was updated)
-                    diverged = e
-                    break
-            if terminated or truncated:
-                break
-            if WRITES_X:
-                x, x_next = x_next, x
-            for b in range(n_actions):
-                q[b] = q_next[b]
-            phi = phi_next
-            if not (training and CHOOSES_NEXT_FIRST):
-                a_next = choose(q, epsilon, training, stream)
-            a = a_next
-        if diverged >= 0:
-            break
-        j = e - ep_start
-        ret[j] = G
-        disc_ret[j] = G_discounted
-        length[j] = t
-        eps_out[j] = epsilon
-        for m in range(N_STATS):
-            stats_out[j, m] = stats[m]
-    return diverged
+    first = w[block[0]]
+    mine = set(block.tolist())
+    inputs = [make_input(w[i], tuple(a[i] for a in encoder_arrays), obs_dim) if i in mine else None
+              for i in range(w.shape[0])]
+    chosen = [x for x in inputs if x is not None]
+    longest = max(x.shape[0] for x in chosen)
+    x_all = np.zeros((w.shape[0], longest), dtype=chosen[0].dtype)
+    for i, x in enumerate(inputs):
+        if x is not None:
+            x_all[i, :x.shape[0]] = x
+            x_all[i, x.shape[0]:] = x[0] if x.shape[0] else 0
+    n_actions = first.shape[0]
+    return (x_all, x_all.copy(), np.zeros(MAX_STATE_DIM), np.zeros(obs_dim), np.zeros(obs_dim), np.zeros(n_actions),
+            np.zeros(n_actions), np.zeros(N_STATS), rule_scratch(n_actions), trace_new(first, USES_TRACES),
+            np.zeros(rng.shape[1], dtype=rng.dtype), np.zeros(rng.shape[1], dtype=rng.dtype))
 
 
+@njit(cache=True, _nrt=False, nogil=True)
 def run_population(
-    ep_start, ep_stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
-    scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w,
-    gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
-    rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, block, n_total,
+    ep_start, ep_stop, n_train_all, every_all, n_eval_all, max_steps_all, env_params_all, obs_dim,
+    scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w_all,
+    gamma_all, alpha_kind_all, alpha_params_all, eps_kind_all, eps_params_all, truncation_ends_all,
+    rng_all, eval_rng_all, ret_all, disc_ret_all, length_all, eps_out_all, stats_out_all, diverged_at, block, n_total,
+    x_all, x_next_all, state, obs, S, q, q_next, stats, scratch, Z, rng, eval_rng,
 ):  # fmt: skip
     """Run episodes ``[ep_start, ep_stop)`` of the agents in ``block`` not yet diverged (arrays lead with the agent).
 
     The record arrays are the chunk's window: column ``j`` is episode
     ``ep_start + j``.  ``block`` is one thread's share of the agents (see
     :func:`tdlab.engine.kernel.thread_blocks`): the caller runs one call per
-    thread at once, and no two blocks share an agent, so each agent's rows are
-    written by one thread only.  ``n_total[i]`` is agent i's number of engine
-    episodes.  An empty range (``ep_start == ep_stop``) calls ``run_agent``
-    once, for the block's first agent, to run no episode: it compiles the
-    kernel (or loads it from numba's cache) and changes nothing.
+    thread at once (compiled with ``nogil``, so the calls run in parallel), and
+    no two blocks share an agent, so each agent's rows are written by one
+    thread only.  ``n_total[i]`` is agent i's number of engine episodes.  The
+    arrays after ``n_total`` are the block's :func:`work_arrays`; ``rng`` and
+    ``eval_rng`` there are the private copies of the current agent's streams
+    (agents on other threads never write their cache lines).
 
-    This loop is Python's, not numba's: ``run_agent`` is compiled ``nogil``, so
-    the threads' calls run in parallel, and the loop over agents costs
-    microseconds per agent and chunk.  Compiled, it cost seconds of compile
-    time per kernel: its module would link and optimise ``run_agent``'s whole
-    body a second time.  Every array ``run_agent`` works in is allocated here
-    (numpy), by the parts' allocators, which are plain Python for the same reason.
+    The kernel is this one function: the loop over the block's agents around
+    each agent's loop over its episodes.  Apart, the agent's loop was a second
+    compiled function whose code numba links into this one's and optimises a
+    second time (seconds of compile time per kernel); called per agent from
+    Python, each call held the GIL the other threads waited for.  Compiled
+    without reference counting (``_nrt=False``): the caller allocates every
+    array it uses, so it allocates nothing, and passing an array to a part
+    costs no atomic increment and decrement of its count in the loop (they
+    were a third of a tabular step's time).
     """
-    compile_only = ep_stop == ep_start
-    for i in block:
-        if diverged_at[i] >= 0:
+    for k_agent in range(block.shape[0]):
+        agent = block[k_agent]
+        if diverged_at[agent] >= 0:
             continue
-        stop = max(ep_start, min(ep_stop, n_total[i]))
-        if stop == ep_start and not compile_only:
+        ep_stop_agent = min(ep_stop, n_total[agent])
+        if ep_stop_agent <= ep_start:
             continue
-        F = tuple(a[i] for a in encoder_arrays)
-        agent_w = w[i]
-        n_actions = agent_w.shape[0]
-        agent_rng = rng[i].copy()  # private copies: agents on other threads never write their cache lines
-        agent_eval_rng = eval_rng[i].copy()
-        diverged_at[i] = run_agent(
-            ep_start, stop, n_train[i], every[i], n_eval[i], max_steps[i], env_params[i], obs_dim,
-            tuple(a[i] for a in scale_arrays), F, tuple(a[i] for a in learner_arrays),
-            tuple(a[i] for a in rule_arrays), agent_w,
-            gamma[i], alpha_kind[i], alpha_params[i], eps_kind[i], eps_params[i], truncation_ends[i] != 0,
-            agent_rng, agent_eval_rng, ret[i], disc_ret[i], length[i], eps_out[i], stats_out[i],
-            np.zeros(MAX_STATE_DIM), np.zeros(obs_dim), np.zeros(obs_dim), make_input(agent_w, F, obs_dim),
-            make_input(agent_w, F, obs_dim), np.zeros(n_actions), np.zeros(n_actions), np.zeros(N_STATS),
-            rule_scratch(n_actions), trace_new(agent_w, USES_TRACES),  # Z: zero-size without traces
-        )  # fmt: skip
-        rng[i] = agent_rng
-        eval_rng[i] = agent_eval_rng
-        if compile_only:
-            return
+        for j in range(rng_all.shape[1]):  # element by element: a slice assignment compiles numba's shape-error text
+            rng[j] = rng_all[agent, j]
+            eval_rng[j] = eval_rng_all[agent, j]
+        # Agent ``agent``'s arguments, in the names its episode loop uses.
+        n_train, every, n_eval, max_steps = n_train_all[agent], every_all[agent], n_eval_all[agent], max_steps_all[agent]
+        env_params, w, gamma = env_params_all[agent], w_all[agent], gamma_all[agent]
+        N, F = scale_views(scale_arrays, agent), encoder_views(encoder_arrays, agent)
+        L, R = learner_views(learner_arrays, agent), rule_views(rule_arrays, agent)
+        alpha_kind, alpha_params = alpha_kind_all[agent], alpha_params_all[agent]
+        eps_kind, eps_params = eps_kind_all[agent], eps_params_all[agent]
+        truncation_ends = truncation_ends_all[agent] != 0
+        ret, disc_ret, length = ret_all[agent], disc_ret_all[agent], length_all[agent]
+        eps_out, stats_out = eps_out_all[agent], stats_out_all[agent]
+        x, x_next = x_all[agent], x_next_all[agent]
+        n_actions = w.shape[0]
+        by_visits = alpha_kind == VISITS
+        diverged = -1
+        for e in range(ep_start, ep_stop_agent):
+            phase, k = episode_slot(e, n_train, every, n_eval)
+            training = phase == TRAIN
+            stream = eval_rng if phase == EVAL else rng
+            epsilon = epsilon_at(eps_kind, eps_params, k) if training else 0.0
+            alpha = 0.0 if by_visits else epsilon_at(alpha_kind, alpha_params, k)  # α follows its schedule too
+            env_reset(env_params, state, obs, stream)
+            if N_STATS > 0:
+                env_stats_reset(env_params, state, stats)
+            episode_start(trace_clear, scratch, Z)  # traces: z = 0 at the start of every episode
+            phi = encode(scale_obs(obs, N, S), F, x, training)  # learning: new tiles may enter the table
+            rule_values(values, w, R, scratch, phi, L, q)
+            a = choose(q, epsilon, training, stream)
+            G = 0.0
+            G_discounted = 0.0
+            discount = 1.0
+            t = 0
+            while True:
+                reward, terminated = env_step(env_params, state, a, obs)
+                if N_STATS > 0:
+                    env_stats_update(env_params, state, terminated, stats)
+                t += 1
+                G += reward
+                G_discounted += discount * reward
+                discount *= gamma
+                truncated = (not terminated) and t >= max_steps
+                phi_next = encode(scale_obs(obs, N, S), F, x_next, training and not terminated)
+                rule_values(values, w, R, scratch, phi_next, L, q_next)
+                a_next = 0
+                if training:
+                    if CHOOSES_NEXT_FIRST and not terminated:
+                        a_next = epsilon_greedy(q_next, epsilon, rng)
+                    ends = terminated or (truncated and truncation_ends)  # learner.truncation: terminal
+                    # The rule's update, with q(S', ·) refreshed for the weights it moved.
+                    delta = learn(value, values, update, trace_visit, trace_update, trace_dutch, w, R, scratch, Z, L,
+                                  a, phi, phi_next, q, q_next, a_next, reward, gamma, ends, alpha, epsilon, rng)
+                    if not abs(delta) < np.inf:  # NaN or ±inf: the weights diverged (nothing was updated)
+                        diverged = e
+                        break
+                if terminated or truncated:
+                    break
+                if WRITES_X:
+                    x, x_next = x_next, x
+                for b in range(n_actions):
+                    q[b] = q_next[b]
+                phi = phi_next
+                if not (training and CHOOSES_NEXT_FIRST):
+                    a_next = choose(q, epsilon, training, stream)
+                a = a_next
+            if diverged >= 0:
+                break
+            j = e - ep_start
+            ret[j] = G
+            disc_ret[j] = G_discounted
+            length[j] = t
+            eps_out[j] = epsilon
+            for m in range(N_STATS):
+                stats_out[j, m] = stats[m]
+
+        diverged_at[agent] = diverged
+        for j in range(rng_all.shape[1]):
+            rng_all[agent, j] = rng[j]
+            eval_rng_all[agent, j] = eval_rng[j]

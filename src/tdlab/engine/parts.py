@@ -36,12 +36,12 @@ nothing when δ is not finite, and leaves ``q_next`` holding the behaviour's
 q(S′, ·) for the updated weights.  ``rule_values`` is the behaviour's q(s, ·)
 (double Q-learning's Q1 + Q2).  ``S`` is the rule's scratch and ``Z`` the
 learner's eligibility traces (zero-size unless ``USES_TRACES``), both made once
-per agent and kernel call; the rule's ``episode_start`` (called with the
-learner's ``trace_clear``) resets them at the start of every episode.  The
-allocators ``make_input``, ``trace_new`` and ``rule_scratch`` are plain numpy
-functions (the kernel's loop over agents is Python's, see
-:mod:`tdlab.engine.loop`): compiled, each cost a numba compilation per kernel
-for one call per agent.
+per run and thread and lent to the thread's agents in turn; the rule's
+``episode_start`` (called with the learner's ``trace_clear``) resets them at
+the start of every episode.  The allocators ``make_input``, ``trace_new`` and
+``rule_scratch`` are plain numpy functions, called before the kernel runs
+(:func:`tdlab.engine.loop.work_arrays`): compiled, each cost a numba
+compilation per kernel for one call per agent.
 
 Each :class:`Part` says which module function fills each name of the
 contract and how to stack a population's arrays for it
@@ -77,6 +77,9 @@ CONTRACT = {
     "rule": ("rule_scratch", "episode_start", "rule_values", "learn", "CHOOSES_NEXT_FIRST", "USES_TRACES"),
 }
 
+#: Roles whose parts carry per-agent arrays (``scale_views`` … in the assembled module).
+ROLES_WITH_ARRAYS = ("scale", "encoder", "learner", "rule")
+
 Arrays = Callable[[list], tuple]
 
 
@@ -95,6 +98,8 @@ class Part:
     renames: dict = field(default_factory=dict)
     #: ``agents → tuple of stacked arrays`` (agent first), the part's ``N``/``F``/``L``.
     arrays: Arrays = _none
+    #: How many arrays ``arrays`` returns (fixed per part: the assembled views depend on it).
+    n_arrays: int = 0
 
     def binding(self, contract_name: str) -> str:
         return self.renames.get(contract_name, contract_name)
@@ -128,9 +133,9 @@ def _scaling_arrays(agents) -> tuple:
 SCALES = {
     normalize.NONE: Part("scale", "raw", "tdlab.features.normalize", {"scale_obs": "raw"}),
     normalize.AFFINE: Part("scale", "affine", "tdlab.features.normalize", {"scale_obs": "affine"},
-                           _scaling_arrays),
+                           _scaling_arrays, 2),
     normalize.CLIPPED: Part("scale", "clipped", "tdlab.features.normalize", {"scale_obs": "clipped"},
-                            _scaling_arrays),
+                            _scaling_arrays, 2),
 }
 
 
@@ -170,13 +175,14 @@ def _tiles_arrays(agents) -> tuple:
 
 
 ENCODERS = {
-    "bins": Part("encoder", "bins", "tdlab.features.bins", arrays=_bins_arrays),
+    "bins": Part("encoder", "bins", "tdlab.features.bins", arrays=_bins_arrays, n_arrays=3),
     "discrete": Part("encoder", "discrete", "tdlab.features.discrete"),
-    "random_units": Part("encoder", "random_units", "tdlab.features.random_units", arrays=_random_units_arrays),
-    "polynomial": Part("encoder", "polynomial", "tdlab.features.polynomial", arrays=_matrix_arrays),
-    "fourier": Part("encoder", "fourier", "tdlab.features.fourier", arrays=_matrix_arrays),
-    "rbf": Part("encoder", "rbf", "tdlab.features.rbf", arrays=_rbf_arrays),
-    "tiles": Part("encoder", "tiles", "tdlab.features.tiles", {"encode": "kernel_encode"}, _tiles_arrays),
+    "random_units": Part("encoder", "random_units", "tdlab.features.random_units", arrays=_random_units_arrays,
+                         n_arrays=4),
+    "polynomial": Part("encoder", "polynomial", "tdlab.features.polynomial", arrays=_matrix_arrays, n_arrays=1),
+    "fourier": Part("encoder", "fourier", "tdlab.features.fourier", arrays=_matrix_arrays, n_arrays=1),
+    "rbf": Part("encoder", "rbf", "tdlab.features.rbf", arrays=_rbf_arrays, n_arrays=2),
+    "tiles": Part("encoder", "tiles", "tdlab.features.tiles", {"encode": "kernel_encode"}, _tiles_arrays, 6),
 }
 
 
@@ -195,10 +201,10 @@ def _alpha_scale_arrays(agents) -> tuple:
 LEARNERS = {
     "tabular": Part("learner", "tabular", "tdlab.learners.tabular"),
     "tabular_visits": Part("learner", "tabular_visits", "tdlab.learners.tabular", {"update": "update_by_visits"},
-                           _visit_arrays),
+                           _visit_arrays, 2),
     "linear": Part("learner", "linear", "tdlab.learners.linear"),
     "linear_scaled": Part("learner", "linear_scaled", "tdlab.learners.linear",
-                          {"update": "update_scaled", "trace_update": "trace_update_scaled"}, _alpha_scale_arrays),
+                          {"update": "update_scaled", "trace_update": "trace_update_scaled"}, _alpha_scale_arrays, 1),
     "sparse_linear": Part("learner", "sparse_linear", "tdlab.learners.sparse_linear",
                           {"values": "part_values", "value": "part_value", "update": "part_update"}),
 }
@@ -226,10 +232,11 @@ RULES = {
     "q_learning": Part("rule", "q_learning", "tdlab.learners.q_learning"),
     "sarsa": Part("rule", "sarsa", "tdlab.learners.sarsa"),
     "expected_sarsa": Part("rule", "expected_sarsa", "tdlab.learners.expected_sarsa"),
-    "double_q": Part("rule", "double_q", "tdlab.learners.double_q", arrays=_double_arrays),
-    "sarsa_lambda": Part("rule", "sarsa_lambda", "tdlab.learners.sarsa_lambda", arrays=_trace_arrays),
-    "watkins_q": Part("rule", "watkins_q", "tdlab.learners.watkins_q", arrays=_trace_arrays),
-    "true_online_sarsa": Part("rule", "true_online_sarsa", "tdlab.learners.true_online_sarsa", arrays=_lambda_arrays),
+    "double_q": Part("rule", "double_q", "tdlab.learners.double_q", arrays=_double_arrays, n_arrays=1),
+    "sarsa_lambda": Part("rule", "sarsa_lambda", "tdlab.learners.sarsa_lambda", arrays=_trace_arrays, n_arrays=2),
+    "watkins_q": Part("rule", "watkins_q", "tdlab.learners.watkins_q", arrays=_trace_arrays, n_arrays=2),
+    "true_online_sarsa": Part("rule", "true_online_sarsa", "tdlab.learners.true_online_sarsa", arrays=_lambda_arrays,
+                              n_arrays=1),
 }
 
 #: ``learner.rule`` with ``learner.lambda``: the rule's form with eligibility traces.

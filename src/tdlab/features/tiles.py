@@ -338,5 +338,7 @@ def kernel_encode(s, F, x, learning):
     tiles, widths, keys, slots, counts, tilings = F
     d = s.shape[0]
     out = x[:tilings]
-    active_tiles(s, tiles, widths, keys, slots, counts, learning, x[tilings:tilings + d], x[tilings + d:], out)
+    # Exact slices: x may be longer (the kernel pads the rows of agents with fewer tilings).
+    active_tiles(s, tiles, widths, keys, slots, counts, learning, x[tilings:tilings + d],
+                 x[tilings + d:tilings + 2 * d + 1], out)
     return out
