@@ -111,8 +111,10 @@ def test_an_unknown_env_id_is_refused_with_gymnasium_alone(tmp_path):
     ("tiny", {"env": {"id": "NoSuchEnv-v0"}}),
     ("tiny", {"env": {"id": "tdlab/Chain-v0", "n_states": 10**13}, "learner.kind": "tabular", "features": None}),
 ])
-def test_the_early_refusal_is_the_one_prepare_gives(study, overrides, tmp_path):
+def test_the_early_refusal_is_the_one_prepare_gives(study, overrides, tmp_path, monkeypatch):
     """The command line refuses before the engine loads with the message of the API's full check."""
+    # A fixed memory limit: the available memory, which the message quotes, changes between two reads.
+    monkeypatch.setenv("TDLAB_MEMORY_LIMIT", "16GiB")
     from typer.testing import CliRunner
 
     from tdlab.api import prepare

@@ -179,12 +179,12 @@ def test_kept_work_is_neither_overwritten_by_mistake_nor_taken_for_a_run(interru
 def test_ctrl_c_on_the_command_line_keeps_the_work_and_resume_finishes_it(tmp_path):
     """A real SIGINT to `tdlab run`, then `tdlab run --resume`: the folder of the uninterrupted run."""
     study = tmp_path / "study.yaml"
-    long_study = dict(tiny_tabular_study(), episodes=20_000)  # a few seconds
+    long_study = dict(tiny_tabular_study(), episodes=60_000)  # several seconds: the SIGINT comes well before the end
     study.write_text(yaml.safe_dump(long_study))
     out = tmp_path / "run"
     command = [sys.executable, "-m", "tdlab.cli", "run", str(study), "--out", str(out), "--no-plots"]
     env = {**os.environ, "COLUMNS": "200"}
-    process = subprocess.Popen([*command, "--checkpoint-every", "0.5"], stdout=subprocess.PIPE,
+    process = subprocess.Popen([*command, "--checkpoint-every", "0.2"], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, env=env)
     piece = out / rundir.KEPT_DIR / LOCAL_PIECE
     deadline = time.monotonic() + 120
