@@ -25,9 +25,10 @@ def assert_figures_agree(output: str, folder: Path) -> dict:
     assert steps == f"{run['agent_steps_this_run']:,}"
     assert seconds == f"{run['simulation_seconds']:.1f}"
     assert rate == f"{run['agent_steps_per_second']:,.0f}"
-    # The rate is this run's steps over its simulation seconds (rounded to 0.1 in run.json).
+    # The rate is this run's steps over its simulation seconds: run.json rounds the rate to 0.1 and the
+    # seconds to 1e-6, so their product is the steps up to 0.05 s⁻¹ × seconds + rate × 5e-7 s.
     assert abs(run["agent_steps_per_second"] * run["simulation_seconds"] - run["agent_steps_this_run"]) \
-        <= 0.06 * run["simulation_seconds"] + 1e-6 * run["agent_steps_this_run"]
+        <= 0.05 * run["simulation_seconds"] + 5e-7 * run["agent_steps_per_second"] + 1e-9 * run["agent_steps_this_run"]
     # Simulation seconds leave out compiling (and Ray's start-up), and nothing else is left out.
     left_out = run["compile_seconds"] + run["executor"].get("startup_seconds", 0.0)
     assert run["simulation_seconds"] <= run["seconds"] - left_out + 1e-3
