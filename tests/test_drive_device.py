@@ -28,6 +28,7 @@ from tdlab.device.sensors import GpioSensors, LinkSensors
 from tdlab.device.steplog import StepLog
 from tdlab.emulator.robot import EmulatedRobot
 from tdlab.export import export_policy
+from exact_echo_pins import exact_echo_pins
 
 DEVICE = Path(device_drive.__file__).parent
 RUNTIME = Path(runtime.__file__)
@@ -417,27 +418,7 @@ def mock_factory():
 
 @pytest.mark.filterwarnings("ignore::gpiozero.exc.PWMSoftwareFallback", "ignore::gpiozero.exc.DistanceSensorNoEcho")
 def test_ultrasonic_sensors_and_whiskers_on_mock_pins(mock_factory):
-    from gpiozero.pins.mock import MockPin, MockTriggerPin
-
-    class ExactEchoPin(MockPin):
-        """An echo pin whose edges carry the times its trigger meant, not when a loaded machine got there."""
-
-        next_ticks = None
-
-        def _change_state(self, value):
-            changed = super()._change_state(value)
-            if changed and self.next_ticks is not None:
-                self._last_change = self.next_ticks
-            return changed
-
-    class ExactTriggerPin(MockTriggerPin):
-        def _echo(self):
-            time.sleep(0.001)
-            t = time.monotonic()
-            self.echo_pin.next_ticks = t
-            self.echo_pin.drive_high()
-            self.echo_pin.next_ticks = t + self.echo_time
-            self.echo_pin.drive_low()
+    ExactEchoPin, ExactTriggerPin = exact_echo_pins()
 
     factory, gpiozero = mock_factory
     # Sensor 1 echoes for 10 ms (1.7163 m at 343.26 m/s), sensor 2 never echoes (its trigger drives nothing).

@@ -23,6 +23,7 @@ from tdlab.experiment.study import read_study
 from tdlab.export import export_policy
 from test_emulator_serial import Emulator, greedy_episode, read_log
 from test_export_runtime import INTERPRETERS, interpreter
+from exact_echo_pins import exact_echo_pins
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples" / "robot"
@@ -90,27 +91,9 @@ class StandInBus:
 def mock_pins(monkeypatch):
     """gpiozero's mock pin factory as the default, each ray's trigger echoing its own distance exactly."""
     import gpiozero
-    from gpiozero.pins.mock import MockFactory, MockPin, MockTriggerPin
+    from gpiozero.pins.mock import MockFactory
 
-    class ExactEchoPin(MockPin):
-        """An echo pin whose edges carry the times its trigger meant, not when a loaded machine got there."""
-
-        next_ticks = None
-
-        def _change_state(self, value):
-            changed = super()._change_state(value)
-            if changed and self.next_ticks is not None:
-                self._last_change = self.next_ticks
-            return changed
-
-    class ExactTriggerPin(MockTriggerPin):
-        def _echo(self):
-            time.sleep(0.001)
-            t = time.monotonic()
-            self.echo_pin.next_ticks = t
-            self.echo_pin.drive_high()
-            self.echo_pin.next_ticks = t + self.echo_time
-            self.echo_pin.drive_low()
+    ExactEchoPin, ExactTriggerPin = exact_echo_pins()
 
     factory = MockFactory()
     config = load_config(EXAMPLES / "thesis-i2c.json")
