@@ -77,9 +77,6 @@ CONTRACT = {
     "rule": ("rule_scratch", "episode_start", "rule_values", "learn", "CHOOSES_NEXT_FIRST", "USES_TRACES"),
 }
 
-#: Roles whose parts carry per-agent arrays (``scale_views`` … in the assembled module).
-ROLES_WITH_ARRAYS = ("scale", "encoder", "learner", "rule")
-
 Arrays = Callable[[list], tuple]
 
 

@@ -88,17 +88,6 @@ def integer(s, n):
 
 
 @njit(cache=True)
-def copy_state(s):
-    """A private copy of a generator state, for a loop that writes it back when it ends.
-
-    The population's states sit side by side in one array (32 bytes each, two
-    to a cache line); an agent that draws from its own copy does not make the
-    neighbouring agent's thread reload that line on every draw.
-    """
-    return s.copy()
-
-
-@njit(cache=True)
 def normal(s):
     """A standard normal draw, by the Box–Muller transform of two uniforms.
 
