@@ -3,8 +3,23 @@
 from __future__ import annotations
 
 import copy
+import os
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Hypothesis profiles for the property tests (generated studies, `--set` values, map, policy and episode files).
+# Every profile is derandomised: a run draws the same examples each time, so the suite never flakes.
+#   dev       the README's test command: a short fixed set, so the command stays within minutes;
+#   ci        what CI runs (.ci/run sets HYPOTHESIS_PROFILE=ci): three times as many;
+#   thorough  fresh random examples, thirty times as many, for hunting (not derandomised).
+_QUIET = [HealthCheck.too_slow, HealthCheck.data_too_large]
+settings.register_profile("dev", max_examples=10, deadline=None, derandomize=True, print_blob=True,
+                          suppress_health_check=_QUIET)
+settings.register_profile("ci", max_examples=30, deadline=None, derandomize=True, print_blob=True,
+                          suppress_health_check=_QUIET)
+settings.register_profile("thorough", max_examples=300, deadline=None, suppress_health_check=_QUIET)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "dev"))
 
 
 def pytest_collection_modifyitems(config, items):

@@ -7,8 +7,8 @@ message that names a key; never a traceback, never a half-written folder.
 Sizes are generated either tiny (a run takes a fraction of a second) or far
 beyond any machine (the budget refuses them before allocating), never in
 between, so every example is fast.  Examples are derandomised (the same every
-run, so CI cannot flake); ``HYPOTHESIS_PROFILE=thorough`` runs ten times as
-many, with fresh random draws.
+run, so CI cannot flake); how many is the profile's (``tests/conftest.py``:
+``dev`` 10, CI's ``ci`` 30, ``thorough`` 300 fresh random draws).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
@@ -28,11 +28,7 @@ from tdlab.cli import app
 from tdlab.excerpt import MAX_MESSAGE
 from tdlab.results import rundir
 
-settings.register_profile("ci", max_examples=30, deadline=None, derandomize=True, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-settings.register_profile("thorough", max_examples=300, deadline=None,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+# The settings profile (how many examples) is chosen in conftest.py: HYPOTHESIS_PROFILE=dev (default), ci, thorough.
 
 runner = CliRunner()
 
@@ -216,7 +212,7 @@ DEGENERATE = st.fixed_dictionaries({
 })
 
 
-@settings(max_examples=int(os.environ.get("TDLAB_PLOT_EXAMPLES", "8")))
+@settings(max_examples=int(os.environ.get("TDLAB_PLOT_EXAMPLES", max(3, settings.default.max_examples // 4))))
 @given(st.sampled_from(["bins", "car", "robot", "chain"]), DEGENERATE)
 def test_degenerate_numbers_still_give_a_complete_folder_with_figures(base, changes):
     args = [a for key, value in changes.items() for a in ("--set", f"{key}={value!r}")]

@@ -25,7 +25,7 @@ from tdlab.engine.records import EpisodeLog
 from tdlab.experiment.study import expand
 from tdlab.results.episodes_file import EpisodeRows
 
-from test_properties_cli import SCALARS  # noqa: F401 - also loads the settings profile
+from test_properties_cli import SCALARS  # noqa: F401
 
 CHAIN = {"name": "chain", "env": {"id": "tdlab/Chain-v0", "n_states": 4, "max_episode_steps": 3},
          "learner": {"kind": "tabular", "alpha": 0.1, "gamma": 0.9}, "exploration": {"epsilon": 0.2},

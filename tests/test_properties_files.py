@@ -30,7 +30,7 @@ from tdlab.errors import UserError
 from tdlab.excerpt import MAX_MESSAGE
 from tdlab.runtime import ObservationError, Policy, PolicyError
 
-from test_properties_cli import SCALARS, VALUES, set_path  # noqa: F401 - also loads the settings profile
+from test_properties_cli import SCALARS, VALUES, set_path  # noqa: F401
 
 THESIS = yaml.safe_load(resources.files("tdlab.envs").joinpath("maps", "thesis.yaml").read_text())
 MAP_PATHS = ["arena", "arena.width", "arena.height", "walls", "walls.0", "walls.3.2", "walls.7", "target",
