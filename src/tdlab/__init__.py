@@ -1,7 +1,8 @@
 """tdlab: value-based reinforcement learning studies, run as compiled populations of agents.
 
 ``tdlab.run(study, **overrides)`` runs every configuration × seed of a study and
-returns :class:`~tdlab.results.results.Results`; ``tdlab.presets()`` lists the
+returns :class:`~tdlab.results.results.Results`; ``tdlab.tune(study, trials=…)``
+tunes its ``search`` parameters with Optuna; ``tdlab.presets()`` lists the
 bundled studies; ``tdlab.report(run_dirs, out="report.html")`` writes one
 self-contained HTML report of a run or a comparison of runs.
 
@@ -20,8 +21,9 @@ from tdlab.errors import UserError  # noqa: E402
 # Eager, and light (its heavy parts load when a report is written): ``tdlab.report`` is also the name of a
 # subpackage, which importing it would otherwise bind here in place of the function.
 from tdlab.report import report  # noqa: E402
+from tdlab.tune import tune  # noqa: E402  (the same for ``tdlab.tune``: Optuna loads when a tuning starts)
 
-__all__ = ["run", "presets", "report", "Results", "UserError", "__version__"]
+__all__ = ["run", "tune", "presets", "report", "Results", "UserError", "__version__"]
 
 #: The public names that load heavy modules, and where each lives.
 _LAZY = {

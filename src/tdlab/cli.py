@@ -2,6 +2,7 @@
 
     tdlab presets                         list the bundled studies
     tdlab run STUDY --out DIR [options]   run a preset or a YAML study
+    tdlab tune STUDY --trials N --out DIR tune its search parameters with Optuna, in batches
     tdlab plot DIR                        redraw a run folder's figures
     tdlab render DIR --agent K --out F    a GIF/MP4 of agent K's greedy episodes (or --window)
     tdlab export DIR --agent K --out F    agent K's greedy policy as JSON, for tdlab/runtime.py
@@ -342,6 +343,37 @@ def _mention_kept_work(target: Path) -> None:
     kept = kept_work_folder(target)
     if kept is not None:
         console.print(f"the finished work is kept in {escape(str(kept))}; {_CONTINUE}", highlight=False)
+
+
+@app.command()
+def tune(
+    study: str = typer.Argument(..., help="A study YAML file (or preset) with a `search:` section (docs/tuning.md)."),
+    trials: int = typer.Option(..., "--trials", help="Trials to finish in all (a resumed tuning counts its earlier ones)."),
+    batch: int = typer.Option(16, "--batch", help="Trials run together as one population (trials × seeds agents)."),
+    out_dir: Path = typer.Option(..., "--out", "-o", help="The tuning folder to write (new or empty; --resume: the one to continue)."),
+    storage: Optional[str] = typer.Option(None, "--storage", help="Optuna storage URL (default: sqlite in --out; any "
+                                          "SQLAlchemy URL Optuna accepts, to share one study between machines)."),
+    objective: str = typer.Option("final_return_mean", "--objective", help="The summary column a trial is scored by "
+                                  "(e.g. final_return_iqm, final_return_ci_low, test_return_mean)."),
+    direction: Optional[str] = typer.Option(None, "--direction", help="maximize or minimize (default: the objective's)."),
+    sampler: str = typer.Option("tpe", "--sampler", help="tpe, cmaes, random or grid (Optuna's samplers)."),
+    seed: int = typer.Option(0, "--seed", help="The sampler's seed (the agents' seeds are the study's)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the tuning kept in --out (and --storage)."),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds (agents) per trial."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", help="Training episodes per agent."),
+    assignments: List[str] = typer.Option([], "--set", help="Override KEY=VALUE (dotted key, YAML value); repeatable."),
+    engine: str = typer.Option("auto", "--engine", help="auto, compiled or python."),
+    executor: str = typer.Option("local", "--executor", help="local (this process) or ray (each batch on the cluster)."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or ray://HOST:PORT."),
+    plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the tuning's figures into DIR/plots."),
+) -> None:
+    """Tune a study's `search:` parameters with Optuna: batches of trials, each batch one compiled population."""
+    from tdlab.tune.command import tune_command
+
+    tune_command(console, out, _fail, study=study, trials=trials, batch=batch, out_dir=out_dir, storage=storage,
+                 objective=objective, direction=direction, sampler=sampler, seed=seed, resume=resume, seeds=seeds,
+                 episodes=episodes, assignments=assignments, engine=engine, executor=executor, address=address,
+                 plots=plots)
 
 
 @app.command()

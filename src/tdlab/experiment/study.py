@@ -332,6 +332,9 @@ def _describe(error: dict, raw: dict) -> str:
     where = shorten(where, 80)  # a key is user text too
     kind = error["type"]
     if kind == "extra_forbidden":
+        if where == "search":
+            return ("search: read by `tdlab tune` only; `tdlab run` runs a study without it (a tuning writes its "
+                    "best trial as such a study, best.yaml)")
         return f"{where}: unknown key"
     if kind == "missing":
         return f"{where}: required key is missing"
@@ -437,6 +440,11 @@ def _where(label: Any, values: dict[str, Any]) -> str:
     return f"in configuration{named} ({given}): " if given else (f"in configuration{named}: " if named else "")
 
 
+def settings_fingerprint(study: Study) -> str:
+    """What two configurations that run the same settings share: :func:`expand` runs such configurations once."""
+    return repr(study.model_dump(mode="json"))
+
+
 def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Configuration]]:
     """Validate a study and cross its cases with its grid into configurations.
 
@@ -493,7 +501,7 @@ def expand(raw: dict, notices: list[str] | None = None) -> tuple[Study, list[Con
             parts = [str(label_of_case)] if label_of_case is not None else []
             parts += [f"{k.rsplit('.', 1)[-1]}={readable(v)}" for k, v in zip(keys, combo)]
             label = ", ".join(parts) or base.name
-            fingerprint = repr(config.model_dump(mode="json"))
+            fingerprint = settings_fingerprint(config)
             if fingerprint in seen:
                 merged.setdefault(seen[fingerprint].index, []).append(label)
                 continue

@@ -1,0 +1,72 @@
+"""Tuning a study's parameters with Optuna, a batch of trials × seeds per compiled run.
+
+>>> import tdlab
+>>> tuned = tdlab.tune("my-study.yaml", trials=64, batch=16, out="runs/tuned")
+>>> tuned.best_params              # {'learner.alpha': 0.083, 'exploration.epsilon': 0.04}
+>>> tuned.trials                   # one row per trial (trials.csv)
+>>> tdlab.run("runs/tuned/best.yaml")   # the best trial again, to the same numbers
+
+The study names what to search in its ``search:`` section (:mod:`tdlab.tune.space`);
+the objective is a column of the run's summary (:mod:`tdlab.tune.objective`);
+:mod:`tdlab.tune.runner` asks, runs and tells the batches; :mod:`tdlab.tune.folder`
+is the output folder; :mod:`tdlab.tune.results` the result and what is written.
+Importing this package is light: Optuna, pandas and the engine load when a
+tuning starts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+__all__ = ["tune"]
+
+
+def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str | None = None,
+         objective: str = "final_return_mean", direction: str | None = None, sampler: str = "tpe", seed: int = 0,
+         resume: bool = False, engine: str = "auto", executor: str = "local", address: str | None = None,
+         shards: int | None = None, set: dict[str, Any] | None = None,
+         progress: Callable[[int, int], None] | None = None, on_batch=None, plots: bool = True,
+         **overrides: Any):
+    """Tune ``study``'s ``search`` parameters: ``trials`` trials, ``batch`` at a time, written to ``out``.
+
+    Each batch is one population (its trials × the study's seeds) on the
+    compiled engine (or on Ray with ``executor="ray"``).  ``objective`` is a
+    summary column (default ``final_return_mean``; e.g. ``final_return_iqm``,
+    ``final_return_ci_low``), ``direction`` defaults to the objective's natural
+    one.  ``storage`` is any URL Optuna accepts (default: SQLite in ``out``);
+    ``resume=True`` continues the tuning kept in ``out`` (and ``storage``).
+    ``overrides``/``set`` change the study as for :func:`tdlab.run`.
+    Returns :class:`tdlab.tune.results.TuneResults`.
+    """
+    from tdlab.engine import ENGINES  # the package alone is light
+    from tdlab.errors import UserError
+    from tdlab.executors.options import ExecutorOptions
+    from tdlab.experiment.precheck import refuse_before_the_engine
+    from tdlab.results import rundir
+    from tdlab.results.lock import describe_command
+    from tdlab.tune import folder as files
+    from tdlab.tune.runner import prepare_tuning
+
+    # Everything given is checked before Optuna, pandas or the engine load: a refusal is instant.
+    if engine not in ENGINES:
+        raise UserError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
+    settings = prepare_tuning(study, trials=trials, batch=batch, objective=objective, direction=direction,
+                              sampler=sampler, seed=seed, set=set, **overrides)
+    options = ExecutorOptions(executor, address, shards)
+    target = Path(out)
+    with rundir.sole_writer(target, command=f"tdlab.tune(out={str(out)!r}) in {describe_command()}"):
+        target = files.check_tune_target(target, resume)
+        refuse_before_the_engine(settings.probes, engine)
+        from tdlab.tune.results import TuneRecorder
+        from tdlab.tune.runner import open_study, requeue_interrupted, tune_loop
+
+        target.mkdir(parents=True, exist_ok=True)
+        url = storage or f"sqlite:///{(target / files.STORAGE_FILE).resolve()}"
+        optuna_study = open_study(settings, url, resume)
+        requeue_interrupted(optuna_study)
+        recorder = TuneRecorder(settings, optuna_study, target, url, plots=plots)
+        recorder.write(final=False)  # the folder says what it is from the start (and --resume finds it)
+        tune_loop(settings, optuna_study, engine=engine, executor=options, progress=progress, on_batch=on_batch,
+                  after_batch=lambda record: recorder.batch_done(record))
+        return recorder.write(final=True)

@@ -1,0 +1,340 @@
+"""``tdlab tune``: Optuna asks for a batch of trials, tdlab runs them as one population, Optuna is told back.
+
+Other tools run one trial at a time, one seed or a few, in their own process.
+Here each batch of ``batch`` trials is one study of ``batch`` cases (a case per
+trial, every seed of the study for each), run on the compiled engine in one
+call: the kernel compiles once for the whole tuning, and all of a batch's
+trials × seeds share the cores.  Every trial runs the same seeds (the
+study's ``seed``), so trials are compared on common random numbers, and the
+best trial's study file reruns to the same numbers.
+
+Samplers are Optuna's: TPE (with the constant liar, so the trials of one
+batch spread out instead of piling on one guess), CMA-ES, random search and
+the grid.  Storage is Optuna's too: SQLite in the output folder unless
+``storage`` names any URL Optuna accepts, so several machines can share a
+study.  A resumed tuning continues from the stored trials (Optuna's samplers
+keep their random state in memory only, so its later suggestions may differ
+from an uninterrupted tuning's; the trials already run stay as they are).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from tdlab.errors import UserError
+from tdlab.tune import folder as files
+from tdlab.tune.objective import DEFAULT_OBJECTIVE, check_objective
+from tdlab.tune.space import Parameter, parse_search
+
+SAMPLERS = ("tpe", "cmaes", "random", "grid")
+#: The Optuna study's user attribute that holds what the tuning is (checked by --resume).
+SETTINGS_ATTR = "tdlab"
+#: A trial's user attribute: why it failed (a non-finite objective), and the batch it ran in.
+WHY_ATTR, BATCH_ATTR = "why", "batch"
+
+
+@dataclass
+class TuneSettings:
+    """What a tuning is: the study, its search space, the objective and how trials are drawn."""
+
+    raw: dict                      # the study with the overrides applied, without its search section
+    search: dict                   # the search section as given
+    parameters: list[Parameter]
+    objective: str
+    direction: str
+    sampler: str
+    seed: int
+    trials: int
+    batch: int
+    name: str                      # the Optuna study's name (the study's)
+    seeds: int                     # seeds of every trial
+    test_episodes: int
+    probes: list = field(default_factory=list, repr=False)  # configurations at the ends of the ranges (checked)
+
+    def identity(self) -> dict:
+        """What must be the same for ``--resume`` to continue a stored tuning."""
+        return {"study": self.raw, "search": self.search, "objective": self.objective, "direction": self.direction}
+
+
+@dataclass
+class BatchRecord:
+    """One batch as it ran: its trials, the seconds and agent-steps of its population."""
+
+    index: int
+    trials: list[int]
+    seconds: float
+    simulation_seconds: float
+    agent_steps: int
+
+
+@dataclass
+class TuneOutcome:
+    """A finished (or resumed and finished) tuning: the Optuna study, the folder, what each batch did."""
+
+    study: Any
+    settings: TuneSettings
+    out: Path
+    storage: str
+    batches: list[BatchRecord] = field(default_factory=list)
+
+
+def prepare_tuning(study, *, trials: int, batch: int, objective: str = DEFAULT_OBJECTIVE,
+                   direction: str | None = None, sampler: str = "tpe", seed: int = 0,
+                   set: dict[str, Any] | None = None, **overrides: Any) -> TuneSettings:
+    """Read and check everything a tuning needs before anything runs (no engine, no Optuna import).
+
+    The study's ``search`` section is parsed, and the study is validated with
+    each parameter at both ends of its range (and at every choice), so a key
+    the study does not have, or a range that leaves a key's bounds, is refused
+    before the first trial.
+    """
+    from tdlab.experiment.study import apply_overrides, read_study, resolve_study
+
+    for name, value in (("--trials", trials), ("--batch", batch)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise UserError(f"{name}: must be a whole number ≥ 1 (got {value!r})")
+    if sampler not in SAMPLERS:
+        raise UserError(f"--sampler: must be one of {', '.join(SAMPLERS)} (got {sampler!r})")
+    raw = read_study(study)
+    if not isinstance(raw, dict):
+        raise UserError("the study must be a mapping of keys to values")
+    search = raw.pop("search", None)
+    if search is None:
+        raise UserError("search: the study has no search section, so there is nothing to tune (docs/tuning.md: "
+                        "e.g. search: {learner.alpha: {low: 0.001, high: 0.5, log: true}})")
+    for key in ("grid", "cases"):
+        if raw.get(key):
+            raise UserError(f"{key}: a study to tune has no {key} (each trial is one configuration, run over the "
+                            "study's seeds); move the keys it varies into search")
+    parameters = parse_search(search)
+    raw = apply_overrides(raw, {**overrides, **(set or {})})
+    base = resolve_study(raw)  # the study itself, as the trials' cases will change it
+    objective, direction = check_objective(objective, direction, base.study.test_episodes)
+    probes = _probes(parameters)
+    checked = resolve_study({**raw, "cases": [{"label": f"search probe {i}", **values}
+                                              for i, values in enumerate(probes)]})
+    if sampler == "grid":
+        size = math.prod(len(p.grid()) for p in parameters)
+        trials = min(trials, size)
+    return TuneSettings(raw=raw, search=search, parameters=parameters, objective=objective, direction=direction,
+                        sampler=sampler, seed=seed, trials=trials, batch=batch, name=base.study.name,
+                        seeds=base.study.seeds, test_episodes=base.study.test_episodes,
+                        probes=checked.configurations)
+
+
+def _probes(parameters: list[Parameter]) -> list[dict]:
+    """Values that touch every end of every range and every choice: what the study must accept."""
+    def end(p: Parameter, high: bool):
+        return (p.choices[-1] if high else p.choices[0]) if p.choices is not None else (p.high if high else p.low)
+
+    probes = [{p.key: end(p, False) for p in parameters}, {p.key: end(p, True) for p in parameters}]
+    for p in parameters:
+        for choice in (p.choices or ())[1:-1]:
+            probes.append({**probes[0], p.key: choice})
+    unique = {json.dumps(v, sort_keys=True, default=str): v for v in probes}
+    return list(unique.values())
+
+
+def require_optuna():
+    """Optuna, or a one-line :class:`UserError` naming the extra that installs it."""
+    try:
+        import optuna
+    except ImportError:
+        raise UserError("tdlab tune needs Optuna, which the core install leaves out: pip install 'tdlab[tune]'") \
+            from None
+    return optuna
+
+
+def make_sampler(settings: TuneSettings):
+    """Optuna's sampler for ``settings.sampler``, seeded with ``settings.seed``."""
+    optuna = require_optuna()
+
+    if settings.sampler == "tpe":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # constant_liar is "experimental"
+            return optuna.samplers.TPESampler(seed=settings.seed, constant_liar=True)
+    if settings.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=settings.seed)
+    if settings.sampler == "grid":
+        # The grid's points are queued in the storage when the tuning is made (see open_study); Optuna's own
+        # GridSampler stops the study from a callback once the grid is done, which ask-and-tell cannot take.
+        return optuna.samplers.RandomSampler(seed=settings.seed)
+    try:
+        import cmaes  # noqa: F401 - Optuna's CMA-ES sampler needs it
+    except ImportError:
+        raise UserError("--sampler cmaes: needs the cmaes package (pip install 'tdlab[tune]')") from None
+    return optuna.samplers.CmaEsSampler(seed=settings.seed, warn_independent_sampling=False)
+
+
+def open_study(settings: TuneSettings, storage: str, resume: bool):
+    """The Optuna study: created (refused if the storage holds one of that name), or loaded to resume."""
+    optuna = require_optuna()
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sampler = make_sampler(settings)
+    names = optuna.get_all_study_names(storage)
+    if resume:
+        if settings.name not in names:
+            raise UserError(f"--resume: the storage holds no tuning of {settings.name!r} to continue")
+        study = optuna.load_study(study_name=settings.name, storage=storage, sampler=sampler)
+        stored = study.user_attrs.get(SETTINGS_ATTR)
+        if stored != json.loads(json.dumps(settings.identity(), default=str)):
+            changed = [k for k in settings.identity() if (stored or {}).get(k) != json.loads(
+                json.dumps(settings.identity()[k], default=str))]
+            raise UserError(f"--resume: the tuning in the storage was made with another {', '.join(changed) or 'study'}"
+                            "; resume it with the same study, search and objective, or tune into a new folder")
+        return study
+    if settings.name in names:
+        raise UserError(f"--storage: holds a tuning named {settings.name!r} already; pass --resume to continue it "
+                        "or give the study another name")
+    study = optuna.create_study(study_name=settings.name, storage=storage, sampler=sampler,
+                                direction=settings.direction)
+    study.set_user_attr(SETTINGS_ATTR, json.loads(json.dumps(settings.identity(), default=str)))
+    if settings.sampler == "grid":
+        for point in grid_points(settings):
+            study.enqueue_trial(point, skip_if_exists=False)
+    return study
+
+
+def grid_points(settings: TuneSettings) -> list[dict]:
+    """Every point of the search grid, in an order shuffled by the seed (as Optuna's GridSampler visits them)."""
+    import itertools
+    import random
+
+    points = [dict(zip((p.key for p in settings.parameters), values))
+              for values in itertools.product(*(p.grid() for p in settings.parameters))]
+    random.Random(settings.seed).shuffle(points)
+    return points
+
+
+def finished_trials(study) -> list:
+    """Trials that count towards ``--trials``: complete, pruned, or failed with a reason of tdlab's (not interrupted)."""
+    from optuna.trial import TrialState
+
+    return [t for t in study.get_trials(deepcopy=False)
+            if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+            or (t.state == TrialState.FAIL and WHY_ATTR in t.user_attrs)]
+
+
+def requeue_interrupted(study) -> int:
+    """Trials left running by an interrupted tuning are marked failed and asked again first; returns how many."""
+    from optuna.trial import TrialState
+
+    running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+    for trial in running:
+        study.tell(trial.number, state=TrialState.FAIL)
+        study.enqueue_trial(trial.params, skip_if_exists=False)
+    return len(running)
+
+
+def batch_study(settings: TuneSettings, trials: list) -> dict:
+    """The study that runs a batch: the tuned study with one case per trial (``trial N``)."""
+    return {**settings.raw, "cases": [{"label": f"trial {t.number}", **t.params} for t in trials]}
+
+
+def trial_configurations(prepared, trials: list) -> list[int]:
+    """The configuration each trial ran as.
+
+    Trials whose values resolve to the same settings (two draws of one grid
+    point, a value that changes nothing) run once, as the first of them: the
+    others are found by the settings they resolve to.
+    """
+    from tdlab.experiment.study import expand, settings_fingerprint
+
+    by_label = {c.case: c.index for c in prepared.configurations}
+    by_settings = {settings_fingerprint(c.study): c.index for c in prepared.configurations}
+    indices = []
+    for trial in trials:
+        index = by_label.get(f"trial {trial.number}")
+        if index is None:
+            alone = {**{k: v for k, v in prepared.raw.items() if k != "cases"}, "cases": [dict(trial.params)]}
+            index = by_settings[settings_fingerprint(expand(alone)[1][0].study)]
+        indices.append(index)
+    return indices
+
+
+def run_batch(settings: TuneSettings, trials: list, *, engine: str, executor, progress, status, prepared_hook=None):
+    """Run one batch's trials as one population; return its Results and each trial's configuration index.
+
+    ``prepared_hook(prepared)`` is called once the population is built, before it runs.
+    """
+    from tdlab.api import execute, prepare
+
+    prepared = prepare(batch_study(settings, trials), engine=engine)
+    if prepared_hook is not None:
+        prepared_hook(prepared)
+    results = execute(prepared, progress, executor=executor, status=status)
+    return results, trial_configurations(prepared, trials)
+
+
+def tell_batch(study, settings: TuneSettings, trials: list, results, configs: list[int], batch_index: int) -> None:
+    """Tell Optuna each trial's objective (a non-finite one fails the trial, saying why) and keep its summary."""
+    from optuna.trial import TrialState
+
+    summary = results.summary.set_index("config")
+    if settings.objective not in summary.columns:
+        raise UserError(f"--objective {settings.objective}: not a column of this study's summary (it has "
+                        f"{', '.join(c for c in summary.columns if c.endswith(('mean', 'iqm', 'rate')))})")
+    for trial, config in zip(trials, configs):
+        row = summary.loc[config]
+        for column in summary.columns:
+            value = row[column]
+            if column not in ("label", "case") and isinstance(value, numbers.Real) and not isinstance(value, bool):
+                value = float(value)  # numpy's numbers too; JSON for the storage
+                trial.set_user_attr(f"summary.{column}", value if math.isfinite(value) else None)
+        trial.set_user_attr(BATCH_ATTR, batch_index)
+        value = float(row[settings.objective])
+        if math.isfinite(value):
+            study.tell(trial, value)
+            continue
+        why = (f"every seed diverged ({int(row['diverged'])} of {int(row['seeds'])})"
+               if int(row["diverged"]) == int(row["seeds"]) else f"{settings.objective} is not a finite number")
+        trial.set_user_attr(WHY_ATTR, why)
+        study.tell(trial, state=TrialState.FAIL)
+
+
+def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=None,
+              progress: Callable[[int, int], None] | None = None,
+              on_batch: Callable[[int, int, int], None] | None = None,
+              after_batch: Callable[[BatchRecord], None] | None = None,
+              status=None) -> list[BatchRecord]:
+    """Ask, run and tell batches until ``settings.trials`` trials are finished; return what each batch did.
+
+    ``on_batch(index, trials, seeds, episodes)`` is called before a batch runs (a
+    progress display sizes its bar), ``progress`` during it (episodes done,
+    agent-steps: as :func:`tdlab.api.execute`'s), ``after_batch`` once it is
+    told (the folder is written there).
+    """
+    distributions = {p.key: p.distribution() for p in settings.parameters}
+    records = []
+    batch_index = len({t.user_attrs.get(BATCH_ATTR) for t in finished_trials(study)} - {None})
+    while True:
+        left = settings.trials - len(finished_trials(study))
+        if left <= 0:
+            break
+        trials = []
+        for _ in range(min(settings.batch, left)):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # the grid sampler's "exhausted" note: trials are capped
+                trials.append(study.ask(distributions))
+        started = time.perf_counter()
+        hook = None if on_batch is None else (
+            lambda prepared, i=batch_index, n=len(trials): on_batch(i, n, settings.seeds, prepared.total_episodes))
+        # An interrupt or failure here leaves the batch's trials "running" in the storage: --resume asks them again.
+        results, configs = run_batch(settings, trials, engine=engine, executor=executor, progress=progress,
+                                     status=status, prepared_hook=hook)
+        tell_batch(study, settings, trials, results, configs, batch_index)
+        record = BatchRecord(batch_index, [t.number for t in trials], round(time.perf_counter() - started, 3),
+                             results.run["simulation_seconds"], results.run["agent_steps"])
+        records.append(record)
+        if after_batch is not None:
+            after_batch(record)
+        batch_index += 1
+    return records
