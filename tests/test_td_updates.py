@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tdlab.engine.random import kernel_state
-from tdlab.learners import td
+from tdlab.learners import q_learning, sarsa, td
 
 
 def test_td_error_bootstraps_unless_terminal():
@@ -37,11 +37,11 @@ def test_tabular_update_on_hand_made_transitions():
     alpha, gamma = 0.5, 0.9
     Q[0, 1], Q[1, 1] = 2.0, 4.0
     # (s=0, a=1, r=1, s'=1) non-terminal: δ = 1 + 0.9·max(2, 4) − 0
-    delta = td.td_error(1.0, gamma, Q[1, 0], td.bootstrap_value(td.Q_LEARNING, Q[:, 1].copy(), 0), False)
+    delta = td.td_error(1.0, gamma, Q[1, 0], q_learning.bootstrap(Q[:, 1].copy(), 0, 0.0), False)
     td.tabular_update(Q, 1, 0, alpha, delta)
     assert Q[1, 0] == pytest.approx(0.5 * (1 + 0.9 * 4.0))
     # SARSA bootstraps on the action taken next, not the max.
-    delta = td.td_error(1.0, gamma, Q[0, 2], td.bootstrap_value(td.SARSA, Q[:, 1].copy(), 0), False)
+    delta = td.td_error(1.0, gamma, Q[0, 2], sarsa.bootstrap(Q[:, 1].copy(), 0, 0.0), False)
     assert delta == pytest.approx(1 + 0.9 * 2.0)
     # Terminal: no bootstrap.
     delta = td.td_error(-1.0, gamma, Q[1, 0], 123.0, True)

@@ -20,12 +20,6 @@ from numba import njit
 
 from tdlab.engine.random import integer, uniform
 
-Q_LEARNING = 0
-SARSA = 1
-RULES = ("q_learning", "sarsa")  # the codes of the rules td.bootstrap_value knows (the engine uses parts)
-RULE_CODE = {name: code for code, name in enumerate(RULES)}
-
-
 @njit(cache=True)
 def td_error(reward, gamma, q_sa, v_next, terminated):
     """δ = R + γ v' − q(S, A), without the γ v' term on a terminal transition."""
@@ -166,16 +160,3 @@ def choose(q, epsilon, training, rng):
     if training:
         return epsilon_greedy(q, epsilon, rng)
     return greedy_first(q)
-
-
-@njit(cache=True)
-def bootstrap_value(rule, q_next, next_action):
-    """v' of the rule: ``max q(S', ·)`` (Q-learning) or ``q(S', A')`` (SARSA); the rules' own parts compute it."""
-    if rule == SARSA:
-        return sarsa.bootstrap(q_next, next_action, 0.0)
-    return q_learning.bootstrap(q_next, next_action, 0.0)
-
-
-# The rules' parts import td_error from here, so the rules are imported last (bootstrap_value resolves them when
-# it compiles).
-from tdlab.learners import q_learning, sarsa  # noqa: E402
