@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import tdlab
+from tdlab.plots import plot_results
 
 #: name -> (study, overrides): every kind of figure tdlab draws appears in one of them.
 RUNS = {
@@ -43,7 +44,7 @@ def run_folder(base: Path, name: str) -> Path:
         study, overrides = RUNS[name]
         folder = base / "report-runs" / name
         if not folder.is_dir():
-            tdlab.run(study, **overrides).save(folder)
+            tdlab.run(study, **overrides).save(folder, plots=plot_results)
         _made[key] = folder
     return _made[key]
 

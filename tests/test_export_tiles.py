@@ -16,6 +16,7 @@ from tdlab.engine.random import env_seed
 from tdlab.experiment.study import expand
 from tdlab.export import export_policy
 from tdlab.features import tiles as T
+from tdlab.plots import plot_results
 from tdlab.runtime import Policy, PolicyError
 
 from test_export_runtime import INTERPRETERS, interpreter
@@ -40,7 +41,7 @@ def tiles_run(tmp_path_factory):
     directory = tmp_path_factory.mktemp("tiles") / "run"
     results = tdlab.run(STUDY)
     assert results.run["engine"] == ["compiled"]
-    results.save(directory)
+    results.save(directory, plots=plot_results)
     return directory, results
 
 

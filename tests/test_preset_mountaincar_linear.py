@@ -4,6 +4,7 @@ import numpy as np
 
 import tdlab
 from tdlab.experiment.study import expand, read_study
+from tdlab.plots import plot_results
 
 
 def test_the_preset_is_the_notebooks_set_up():
@@ -26,7 +27,7 @@ def test_a_short_run_learns_with_scaled_features_and_draws_its_figures(tmp_path)
     for config in (0, 2, 3):  # the notebook's features, Fourier, RBF: the goal well under the cap
         assert last[config] < 400, last
     assert last[1] > max(last[0], last[2], last[3])  # Study 1's units on the raw observation learn the slowest
-    results.save(tmp_path / "run")
+    results.save(tmp_path / "run", plots=plot_results)
     plots = tmp_path / "run" / "plots"
     assert (plots / "steps_per_episode.png").stat().st_size > 10_000
     assert (plots / "cost_to_go.png").stat().st_size > 10_000

@@ -11,6 +11,7 @@ import tdlab
 from tdlab.cli import app
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.experiment.config import Study
+from tdlab.plots import plot_results
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
@@ -98,7 +99,7 @@ def test_every_file_of_a_run_folder_is_documented(tmp_path):
     rows = table_after((DOCS / "reference.md").read_text(), "## The run folder")
     documented = {names(row[0])[0].rstrip("/") for row in rows}
     results = tdlab.run("cartpole-exploration", seeds=1, episodes=4, test_episodes=1)
-    results.save(tmp_path / "run")
+    results.save(tmp_path / "run", plots=plot_results)
     written = {p.name for p in (tmp_path / "run").iterdir()}
     assert written == documented, (sorted(written - documented), sorted(documented - written))
 

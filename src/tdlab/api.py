@@ -3,7 +3,8 @@
 >>> import tdlab
 >>> results = tdlab.run("lab7-linear-cartpole", seeds=3, episodes=200)
 >>> results.summary            # one row per configuration
->>> results.save("runs/lab7")  # config.yaml, episodes.parquet, summary.csv, plots/
+>>> from tdlab.plots import plot_results
+>>> results.save("runs/lab7", plots=plot_results)  # config.yaml, episodes.parquet, summary.csv, plots/
 
 >>> tdlab.run("lab7-linear-cartpole", executor="ray", address="auto", out="runs/lab7", resume=True)
 
@@ -222,8 +223,11 @@ def write_run_folder(results: Results, out: str | Path, *, plots: bool = True,
     """
     from tdlab.errors import FiguresFailed
 
+    drawer = None
+    if plots:
+        from tdlab.plots import plot_results as drawer
     try:
-        return results.save(out, force=True, plots=plots, before_figures=before_figures)
+        return results.save(out, force=True, plots=drawer, before_figures=before_figures)
     except FiguresFailed:
         raise
     except Exception as exc:  # noqa: BLE001 - see the docstring: the message must say what is kept

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -15,6 +16,9 @@ from tdlab.excerpt import shorten
 from tdlab.reading import STUDY_LIMITS, read_yaml
 from tdlab.results import rundir
 from tdlab.results.episodes_file import EpisodesFile
+
+#: A figure drawer: ``draw(results, plots_folder)`` (:func:`tdlab.plots.plot_results`).
+Drawer = Callable[["Results", Path], object]
 
 
 class Results:
@@ -106,9 +110,16 @@ class Results:
         return picked
 
     # ---------------------------------------------------------------- files
-    def save(self, directory: str | Path, force: bool = False, plots: bool = True, *,
+    def save(self, directory: str | Path, force: bool = False, plots: Drawer | None = None, *,
              before_figures=None) -> Path:
-        """Write the run folder (its data atomically), then, unless ``plots=False``, its figures.
+        """Write the run folder (its data atomically), then, if given a figure drawer ``plots``, its figures.
+
+        ``plots`` is the function that draws the figures, called as
+        ``plots(results, folder / "plots")`` — :func:`tdlab.plots.plot_results`
+        draws every figure of a run; ``None`` (or ``False``) writes the data
+        alone.  The caller hands it over because the results sit below the
+        figures in tdlab's layers (``docs/design.md``): the data layer draws
+        nothing of its own.
 
         The data files are staged and renamed into place first; the figures
         are drawn afterwards, from the folder's own files (as ``tdlab plot``
@@ -148,7 +159,7 @@ class Results:
             if plots:
                 if before_figures is not None:
                     before_figures()
-                self.draw_figures(folder)
+                self.draw_figures(folder, plots)
         finally:
             # A small table is read at once (as Results.load does), so these results stay whole
             # if the folder is moved; a large one when asked for.
@@ -156,19 +167,20 @@ class Results:
                 self.episodes  # noqa: B018 - read now
         return folder
 
-    def draw_figures(self, directory: str | Path):
-        """Draw every figure into ``directory/plots`` of a written run folder (see :func:`tdlab.plots.plot_results`).
+    def draw_figures(self, directory: str | Path, draw: Drawer):
+        """Draw the figures into ``directory/plots`` of a written run folder with ``draw`` (as :meth:`save` does).
 
         Any failure (a plotting library's error, a full disk) removes the
         half-drawn ``plots/`` and raises :class:`~tdlab.errors.FiguresFailed`;
         an interrupt removes it too.  The data files are never touched.
         """
         from tdlab.errors import FiguresFailed
-        from tdlab.plots import plot_results
 
+        if not callable(draw):
+            raise TypeError(f"plots: the figure drawer, a function such as tdlab.plots.plot_results (got {draw!r})")
         folder = Path(directory) / rundir.PLOTS_DIR
         try:
-            return plot_results(self, folder)
+            return draw(self, folder)
         except BaseException as exc:
             shutil.rmtree(folder, ignore_errors=True)
             if isinstance(exc, (KeyboardInterrupt, SystemExit)):
