@@ -19,6 +19,7 @@ keeps and restores them (a checkpoint, a Ray shard) without knowing them by name
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -31,6 +32,15 @@ if TYPE_CHECKING:
     from tdlab.engine.spill import RecordSpill
 
 TRAIN, EVAL, TEST = 0, 1, 2  # the phases of tdlab.engine.kernel
+
+
+#: Share of the last training episodes that measures final performance.
+FINAL_SHARE = 0.10
+
+
+def final_window(n_train: int) -> int:
+    """How many last training episodes measure final performance (10%, at least 1)."""
+    return max(1, math.ceil(FINAL_SHARE * n_train))
 
 
 @dataclass
@@ -52,16 +62,17 @@ class RecordPlan:
     def for_agents(cls, agents, compiled: list[bool] | None = None) -> "RecordPlan":
         from tdlab.engine.spill import slice_agents_for
         from tdlab.envs.compiled import COMPILED_ENVS
-        from tdlab.results.tables import episode_layout, final_window
+        from tdlab.engine.episodes import episode_layout
 
         layouts: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         recorded = 1
         for agent in agents:
             c = agent.configuration.index
             if c not in layouts:
-                phase, number, trained = episode_layout(agent.study)
-                layouts[c] = (phase, trained, number)
                 study = agent.study
+                phase, number, trained = episode_layout(study.episodes, *study.evaluation_schedule,
+                                                        study.engine_episodes)
+                layouts[c] = (phase, trained, number)
                 every = study.record.every
                 recorded = max(recorded, study.engine_episodes - study.episodes + study.episodes // every)
         # Statistic names in the order the engines first meet them: compiled groups, then the python path.

@@ -34,7 +34,7 @@ from tdlab.experiment.study import Configuration
 if TYPE_CHECKING:  # the agents' module loads numba: reading a run folder never needs it
     from tdlab.engine.agents import Agent
 from tdlab.results.episodes_schema import episodes_schema, frame_table, with_pandas_metadata
-from tdlab.results.tables import _key_columns, agent_frame, episode_layout, ordered
+from tdlab.results.tables import _key_columns, agent_frame, ordered
 
 
 class EpisodeRows:
@@ -50,7 +50,10 @@ class EpisodeRows:
     def _layout(self, agent: Agent) -> tuple:
         config = agent.configuration.index
         if config not in self._layouts:
-            self._layouts[config] = episode_layout(agent.study)
+            from tdlab.engine.episodes import episode_layout  # numba: only when rows are made
+
+            study = agent.study
+            self._layouts[config] = episode_layout(study.episodes, *study.evaluation_schedule, study.engine_episodes)
         return self._layouts[config]
 
     def _frame(self, agent: Agent, records: dict[str, np.ndarray]) -> pd.DataFrame:

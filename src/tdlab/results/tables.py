@@ -16,21 +16,15 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import math
-
 import numpy as np
 import pandas as pd
 
-from tdlab.engine.records import EpisodeLog
+from tdlab.engine.records import EpisodeLog, final_window
 from tdlab.experiment.study import Configuration, readable
 from tdlab.results.stats import summarize
 
 if TYPE_CHECKING:  # the agents' module loads numba: reading a run folder never needs it
     from tdlab.engine.agents import Agent
-
-#: Share of the last training episodes that measures final performance.
-FINAL_SHARE = 0.10
-
 
 def key_columns(configurations: list[Configuration]) -> list[str]:
     """The dotted keys that the grid or the cases vary, in first-seen order."""
@@ -86,22 +80,6 @@ def agents_table(agents: list[Agent], configurations: list[Configuration], log: 
 PHASES = ["train", "eval", "test"]
 
 
-def episode_layout(study) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per engine episode of an agent: its phase (0 train, 1 eval, 2 test), its ``episode`` number within
-    that phase, and the training episodes done before it."""
-    from tdlab.engine.episodes import EVAL, TEST, TRAIN, episode_slot
-
-    every, n_eval = study.evaluation_schedule
-    slots = [episode_slot(e, study.episodes, every, n_eval) for e in range(study.engine_episodes)]
-    phase = np.array([p for p, _ in slots], dtype=np.int64)
-    trained = np.array([k for _, k in slots], dtype=np.int64)
-    number = np.zeros(phase.size, dtype=np.int64)
-    for code in (TRAIN, EVAL, TEST):
-        mine = phase == code
-        number[mine] = np.arange(mine.sum())
-    return phase, number, trained
-
-
 def agent_frame(agent: Agent, layout: tuple, columns: dict, with_case: bool, with_eval: bool,
                 records: dict[str, np.ndarray], stat_names: list[str]) -> pd.DataFrame:
     """The episodes-table rows of one agent from its recorded rows (``records``: spill columns, by episode)."""
@@ -144,11 +122,6 @@ def episodes_table(agents: list[Agent], configurations: list[Configuration], log
     from tdlab.results.episodes_file import EpisodeRows
 
     return EpisodeRows(agents, configurations, log).to_frame()
-
-
-def final_window(n_train: int) -> int:
-    """How many last training episodes measure final performance (10%, at least 1)."""
-    return max(1, math.ceil(FINAL_SHARE * n_train))
 
 
 def summary_table(log: EpisodeLog, agents: pd.DataFrame, study_episodes: dict[int, int]) -> pd.DataFrame:
