@@ -101,7 +101,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from tdlab import runtime
-    from tdlab.device.links import SerialLink, SimLink
+    from tdlab.device.links import SerialLink
+    from tdlab.emulator.sim_link import SimLink
 
     from tdlab._compile_cache import source_fingerprint
 

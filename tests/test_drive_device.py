@@ -19,13 +19,15 @@ import tdlab
 from tdlab import runtime
 from tdlab.agent import load_agent
 from tdlab.device import drive as device_drive
+from tdlab.emulator import drive as emulated_drive
 from tdlab.device import frames
 from tdlab.device.config import ConfigError, RobotConfig, load_config
 from tdlab.device.drive import drive
-from tdlab.device.links import I2CLink, LinkError, SimLink
+from tdlab.device.links import I2CLink, LinkError
 from tdlab.device.pose import DeadReckoning, ExternalPose, PoseError, observation
 from tdlab.device.sensors import GpioSensors, LinkSensors
 from tdlab.device.steplog import StepLog
+from tdlab.emulator.sim_link import SimLink
 from tdlab.emulator.robot import EmulatedRobot
 from tdlab.export import export_policy
 from exact_echo_pins import exact_echo_pins
@@ -80,8 +82,8 @@ def steps_of(path: Path) -> list:
 # ----------------------------------------------------------------------------- standard library only
 
 
-def test_the_device_package_imports_only_the_standard_library_at_top_level():
-    allowed_elsewhere = {"yaml", "runtime", "tdlab.runtime", "tdlab.emulator.robot"}
+def test_the_device_package_imports_only_the_standard_library_anywhere():
+    """Lazy imports included: no PyYAML, nothing of tdlab (not even runtime.py, which imports the drive loop)."""
     for path in sorted(DEVICE.glob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"), feature_version=(3, 8))  # Python 3.8's grammar
         for node in ast.walk(tree):
@@ -96,10 +98,7 @@ def test_the_device_package_imports_only_the_standard_library_at_top_level():
                     assert node.func.id not in ("__import__", "exec", "eval"), path
                 continue
             for name in names:
-                top = name.split(".")[0]
-                assert top in sys.stdlib_module_names or name in allowed_elsewhere, (path.name, name)
-                if name in allowed_elsewhere:  # only inside the function that needs it, never at import
-                    assert node not in tree.body, (path.name, name)
+                assert name.split(".")[0] in sys.stdlib_module_names, (path.name, name)
     text = (DEVICE / "links.py").read_text() + (DEVICE / "sensors.py").read_text()
     for package in ("pyserial", "smbus2", "gpiozero"):
         assert f'"{package}"' in text  # imported by name through links.require, with the package named
@@ -127,8 +126,9 @@ def test_the_copied_drive_runs_without_site_packages_and_names_missing_packages(
             assert result.stderr.count("\n") == 1 and f"pip install {package}" in result.stderr, result.stderr
             assert not (copied / "steps.jsonl").exists()
     (copied / "robot.yaml").write_text("link: {retries: 2}\nsensors: {rays: [-60, 0, 60]}\n")
-    result = run("--robot", "serial:/dev/ttyACM0", "--config", "robot.yaml")
-    assert result.returncode == 2 and "PyYAML" in result.stderr and "Traceback" not in result.stderr
+    result = run("--robot", "serial:/dev/ttyACM0", "--config", "robot.yaml")  # the robot reads JSON
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "write the same keys as JSON" in result.stderr and "tdlab drive" in result.stderr, result.stderr
     help_text = run("--help")
     assert help_text.returncode == 0 and "exit status" in help_text.stdout
 
@@ -138,7 +138,7 @@ def test_the_copied_drive_runs_without_site_packages_and_names_missing_packages(
 
 def test_sim_drive_reaches_the_target_like_the_greedy_test(trained, tmp_path):
     log = tmp_path / "steps.jsonl"
-    status = device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "250", "--log", str(log),
+    status = emulated_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "250", "--log", str(log),
                                 "--config", three_rays(tmp_path)])
     assert status == device_drive.EXIT_STATUS["target-dead-reckoning"] == 9  # only dead reckoning says so
     steps = steps_of(log)
@@ -149,7 +149,7 @@ def test_sim_drive_reaches_the_target_like_the_greedy_test(trained, tmp_path):
     assert summary["stop_acknowledged"] and summary["mean_period_ms"] > 0
     # --steps: ends (status 4) before the target, with a stop.
     log2 = tmp_path / "short.jsonl"
-    assert device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "250", "--steps", "10",
+    assert emulated_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "250", "--steps", "10",
                               "--log", str(log2), "--config", three_rays(tmp_path)]) == device_drive.STEPS == 4
     assert summary_of(log2)["steps"] == 10 and summary_of(log2)["stop_acknowledged"]
 
@@ -187,30 +187,30 @@ def test_bad_input_is_refused_with_status_2_naming_it(trained, tmp_path, capsys)
     for args, message in cases:
         if "--config" not in args and args != ["--robot", "sim"]:
             args = args + ["--config", default_config]
-        assert device_drive.main([policy, *args, "--log", str(tmp_path / "never.jsonl")] if "--log" not in args
+        assert emulated_drive.main([policy, *args, "--log", str(tmp_path / "never.jsonl")] if "--log" not in args
                                  else [policy, *args]) == 2, args
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err, (args, err)
         assert not (tmp_path / "never.jsonl").exists()
     assert existing.read_text() == "keep me\n"
-    assert device_drive.main([str(tmp_path / "missing.json"), "--robot", "sim"]) == 2
+    assert emulated_drive.main([str(tmp_path / "missing.json"), "--robot", "sim"]) == 2
     assert "missing.json" in capsys.readouterr().err
     car = dict(json.loads(trained["file"].read_text()), env_id="MountainCar-v0")
     (tmp_path / "car.json").write_text(json.dumps(car))
-    assert device_drive.main([str(tmp_path / "car.json"), "--robot", "sim"]) == 2
+    assert emulated_drive.main([str(tmp_path / "car.json"), "--robot", "sim"]) == 2
     assert "MountainCar-v0 cannot drive a robot" in capsys.readouterr().err
     # The sim's map and the configuration must describe the same arena.
     open_map = {"arena": {"width": 1000, "height": 1000}, "walls": [], "target": [900, 900, 50, 50],
                 "start": {"x": 500, "y": 500, "heading": 0}}
     (tmp_path / "open.json").write_text(json.dumps(open_map))
-    assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
+    assert emulated_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
                               default_config]) == 2
     assert "config.arena.target" in capsys.readouterr().err
     (tmp_path / "same.json").write_text(json.dumps({"arena": {"target": [900, 900, 50, 50], "target_point": [925, 925],
                                                               "start": [500, 500, 0]}, **THREE_RAYS}))
-    assert device_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
+    assert emulated_drive.main([policy, "--robot", "sim", "--map", str(tmp_path / "open.json"), "--config",
                               str(tmp_path / "same.json"), "--steps", "3", "--rate", "250"]) == 4
-    assert device_drive.main([policy, "--robot", "serial:/dev/null", "--map", str(tmp_path / "open.json"),
+    assert emulated_drive.main([policy, "--robot", "serial:/dev/null", "--map", str(tmp_path / "open.json"),
                               "--config", default_config]) == 2
     assert "--map" in capsys.readouterr().err
 
@@ -229,11 +229,16 @@ def test_config_defaults_are_the_thesis_robot_and_yaml_reads_like_json(tmp_path)
     assert config.moves == {"forward": (5, 0), "left": (5, 10), "right": (5, -10)}
     assert config.watchdog_ms == 500 and config.motion_ms == 200
     (tmp_path / "r.yaml").write_text("dead_reckoning:\n  forward: {advance: 4.5}\n  backward: {advance: -15}\n")
-    config = load_config(tmp_path / "r.yaml")
+    with pytest.raises(ConfigError, match="the robot reads JSON"):  # the device alone: standard library only
+        load_config(tmp_path / "r.yaml")
+    config = load_config(tmp_path / "r.yaml", emulated_drive.read_yaml_config)  # tdlab drive's reader
     assert config.moves["forward"] == (4.5, 0) and config.moves["backward"] == (-15, 0)
     assert config.moves["left"] == (5, 10)
     with pytest.raises(ConfigError, match="config.dead_reckoning.left.speed"):
         RobotConfig({"dead_reckoning": {"left": {"speed": 3}}})
+    (tmp_path / "bad.yaml").write_text("link: {retries: [\n")
+    with pytest.raises(ConfigError, match="--config .*bad.yaml: not valid YAML"):
+        load_config(tmp_path / "bad.yaml", emulated_drive.read_yaml_config)
 
 
 # ----------------------------------------------------------------------------- fail-safe ways out
@@ -502,7 +507,7 @@ def test_a_pose_feed_that_falls_silent_ends_in_a_safe_stop(trained, tmp_path):
     config.write_text(json.dumps({"pose": {"source": "external", "external": str(feed), "max_age_ms": 30},
                                   **THREE_RAYS}))
     log = tmp_path / "steps.jsonl"
-    status = device_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "50", "--config", str(config),
+    status = emulated_drive.main([str(trained["file"]), "--robot", "sim", "--rate", "50", "--config", str(config),
                                 "--log", str(log)])
     assert status == device_drive.POSE == 7
     steps, summary = steps_of(log), summary_of(log)

@@ -18,6 +18,7 @@ import tdlab
 from tdlab import runtime
 from tdlab.agent import load_agent
 from tdlab.device import drive as device_drive
+from tdlab.emulator import drive as emulated_drive
 from tdlab.device.config import THESIS_HARDWARE_RAYS, load_config
 from tdlab.experiment.study import read_study
 from tdlab.export import export_policy
@@ -116,7 +117,7 @@ def test_the_thesis_wiring_drives_over_i2c_with_the_sensors_on_the_pis_gpio(hard
     monkeypatch.setattr(smbus2, "SMBus", StandInBus)
     log = tmp_path / "steps.jsonl"
     args = [str(hardware["policy"]), "--robot", "i2c:1:0x04", "--steps", "6", "--rate", "4", "--log", str(log)]
-    status = device_drive.main(args + (["--config", str(EXAMPLES / config)] if config else []))
+    status = emulated_drive.main(args + (["--config", str(EXAMPLES / config)] if config else []))
     steps, summary = read_log(log)
     assert status == device_drive.STEPS == 4, summary
     (bus,) = StandInBus.opened
@@ -135,11 +136,11 @@ def test_the_thesis_wiring_drives_over_i2c_with_the_sensors_on_the_pis_gpio(hard
 def test_the_thesis_wiring_refuses_what_it_cannot_do(hardware, tmp_path, capsys):
     framed = tmp_path / "framed.json"
     framed.write_text(json.dumps({"link": {"i2c_mode": "framed"}}))  # 5 rays do not fit in a 32-byte I²C reply
-    assert device_drive.main([str(hardware["policy"]), "--robot", "i2c:1", "--config", str(framed)]) == 2
+    assert emulated_drive.main([str(hardware["policy"]), "--robot", "i2c:1", "--config", str(framed)]) == 2
     assert "at most 4 rays" in capsys.readouterr().err
     linked = tmp_path / "link.json"
     linked.write_text(json.dumps({"sensors": {"source": "link"}}))
-    assert device_drive.main([str(hardware["policy"]), "--robot", "i2c:1", "--config", str(linked)]) == 2
+    assert emulated_drive.main([str(hardware["policy"]), "--robot", "i2c:1", "--config", str(linked)]) == 2
     assert "one-byte" in capsys.readouterr().err
 
 
@@ -150,7 +151,7 @@ def test_the_serial_example_drives_the_emulated_robot_to_the_target_unconfirmed(
     emulator = Emulator(tmp_path, "--rays", RAYS_OPTION)
     try:
         log = tmp_path / "steps.jsonl"
-        status = device_drive.main([str(hardware["policy"]), "--robot", "serial:{}".format(emulator.device),
+        status = emulated_drive.main([str(hardware["policy"]), "--robot", "serial:{}".format(emulator.device),
                                     "--config", str(EXAMPLES / "serial.json"), "--rate", "100", "--log", str(log)])
     finally:
         events = emulator.stop()

@@ -14,6 +14,7 @@ import pytest
 import tdlab
 from tdlab.agent import load_agent
 from tdlab.device import drive as device_drive
+from tdlab.emulator import drive as emulated_drive
 from tdlab.export import export_policy
 from tdlab.results.results import Results
 
@@ -85,7 +86,7 @@ def read_log(path) -> tuple[list, dict]:
 
 
 def run_drive(policy, device, log, *options) -> int:
-    return device_drive.main([str(policy), "--robot", f"serial:{device}@115200", "--log", str(log), *options])
+    return emulated_drive.main([str(policy), "--robot", f"serial:{device}@115200", "--log", str(log), *options])
 
 
 def patient_config(tmp_path, ack_timeout_ms=110, retries=3):

@@ -478,7 +478,7 @@ def drive(ctx: typer.Context) -> None:
     standard library only); `tdlab drive --help` lists every option and exit
     status.  Guide: docs/robot-hardware.md.
     """
-    from tdlab.device.drive import main as drive_main
+    from tdlab.emulator.drive import main as drive_main
 
     raise typer.Exit(drive_main(list(ctx.args), prog="tdlab drive"))
 

@@ -992,7 +992,7 @@ def drive(argv) -> int:
             print("error: the drive loop needs the device/ folder beside runtime.py ({})".format(exc),
                   file=sys.stderr)
             return 2
-    return drive_main(argv)
+    return drive_main(argv, load_policy=Policy.load)
 
 
 def main(argv=None) -> int:

@@ -1,8 +1,9 @@
-"""The robot's configuration file (``--config ROBOT.json`` or ``.yaml``): every key, checked.
+"""The robot's configuration file (``--config ROBOT.json``, or ``.yaml`` through ``tdlab drive``): every key, checked.
 
-Standard library only; a YAML file needs PyYAML (read with ``yaml.safe_load``),
-a JSON file nothing.  Every key is optional; the defaults are the thesis robot
-on the thesis arena.  Units: arena units (the policy's px), degrees, ms.
+Standard library only: the device reads JSON; a YAML file is read by the
+reader that ``tdlab drive`` hands to :func:`load_config` (tdlab's bounded
+safe loader), so YAML needs tdlab installed, JSON nothing.  Every key is
+optional; the defaults are the thesis robot on the thesis arena.  Units: arena units (the policy's px), degrees, ms.
 
     arena:
       start: [700, 500, 0]        # x, y, heading (degrees, 0 = up, + = left) where the robot starts
@@ -285,11 +286,24 @@ class RobotConfig:
                 raise ConfigError("config.dead_reckoning: no motion for the policy's action {!r}".format(name))
 
 
-def load_config(path=None) -> RobotConfig:
-    """The defaults (``path`` None), or a JSON / YAML file; :class:`ConfigError` naming what is wrong."""
+def load_config(path=None, read_yaml=None) -> RobotConfig:
+    """The defaults (``path`` None), or a JSON file; :class:`ConfigError` naming what is wrong.
+
+    A ``.yaml``/``.yml`` file is read by ``read_yaml(text, source) -> data`` when
+    the caller gives one (``tdlab drive`` does: tdlab reads YAML safely and
+    bounded); the device side itself has only the standard library, so on the
+    robot (``runtime.py drive``) the configuration is JSON.
+    """
     if path is None:
         return RobotConfig()
     source = str(path)
+    extension = os.path.splitext(source)[1].lower()
+    if extension not in (".json", ".yaml", ".yml"):
+        raise ConfigError("--config {}: needs a .json, .yaml or .yml file (got {!r})".format(source,
+                                                                                          extension or "none"))
+    if extension != ".json" and read_yaml is None:
+        raise ConfigError("--config {}: the robot reads JSON (standard library only); write the same keys as "
+                          "JSON (examples/robot/), or drive with tdlab drive, which reads YAML".format(source))
     try:
         with open(path, encoding="utf-8") as handle:
             text = handle.read()
@@ -297,25 +311,13 @@ def load_config(path=None) -> RobotConfig:
         raise ConfigError("--config {}: cannot read it ({})".format(source, exc.strerror or exc)) from None
     except UnicodeDecodeError as exc:
         raise ConfigError("--config {}: not a text file ({})".format(source, exc.reason)) from None
-    extension = os.path.splitext(source)[1].lower()
     if extension == ".json":
         try:
             data = json.loads(text)
         except ValueError as exc:
             raise ConfigError("--config {}: not valid JSON ({})".format(source, exc)) from None
-    elif extension in (".yaml", ".yml"):
-        try:
-            import yaml
-        except ImportError:
-            raise ConfigError("--config {}: reading YAML needs PyYAML (pip install pyyaml); or write the same "
-                              "keys as JSON".format(source)) from None
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError("--config {}: not valid YAML ({})".format(source, str(exc).splitlines()[0])) from None
     else:
-        raise ConfigError("--config {}: needs a .json, .yaml or .yml file (got {!r})".format(source,
-                                                                                          extension or "none"))
+        data = read_yaml(text, source)
     if data is None:
         data = {}
     return RobotConfig(data, source)

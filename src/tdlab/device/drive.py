@@ -2,7 +2,10 @@
 
 Standard library only (Python 3.8+); run it on the robot's computer with
 ``python runtime.py drive POLICY.json --robot ROBOT [options]`` or ``tdlab
-drive …`` (see :func:`main` for every option).
+drive …`` (see :func:`main` for every option).  This package imports nothing
+but the standard library: its caller hands it the policy reader (``runtime.py``
+and ``tdlab drive`` do), and ``tdlab drive`` also the sim robot and a YAML
+reader (:mod:`tdlab.emulator.drive`).
 
 One step, every ``1 / rate`` seconds:
 
@@ -48,7 +51,7 @@ import traceback
 
 from . import frames
 from .config import ConfigError, load_config
-from .links import I2CLink, LinkError, MissingPackage, SerialLink, SimLink, parse_robot
+from .links import I2CLink, LinkError, MissingPackage, SerialLink, parse_robot
 from .pose import DeadReckoning, ExternalPose, PoseError, arrived, observation
 from .sensors import GpioSensors, LinkSensors
 from .steplog import StepLog, check_new
@@ -266,8 +269,8 @@ def build_parser(prog: str = "runtime.py drive") -> argparse.ArgumentParser:
                         help="sim (the tdlab arena, in this process: needs tdlab installed, so not on a Pi that has "
                              "only runtime.py and device/), serial:PORT[@BAUD] (default 115200), or "
                              "i2c:BUS[:ADDRESS] (default address 0x04)")
-    parser.add_argument("--config", help="the robot's configuration, .json or .yaml (default: the thesis robot: "
-                                         "5 rays at -90, -45, 0, 45, 90 degrees; examples/robot/)")
+    parser.add_argument("--config", help="the robot's configuration, .json (.yaml too with tdlab drive) "
+                                         "(default: the thesis robot: 5 rays at -90, -45, 0, 45, 90 degrees; examples/robot/)")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS,
                         help="stop after this many steps (default {})".format(DEFAULT_STEPS))
     parser.add_argument("--rate", type=float, default=None,
@@ -296,8 +299,21 @@ def _close_all(sensors, pose, link, log) -> None:
             part.close()
 
 
-def main(argv=None, prog: str = "runtime.py drive") -> int:
-    """The ``drive`` command; returns the exit status (bad input: one line on stderr, status 2)."""
+def main(argv=None, prog: str = "runtime.py drive", *, load_policy, links=None, read_yaml=None) -> int:
+    """The ``drive`` command; returns the exit status (bad input: one line on stderr, status 2).
+
+    The caller hands over what this package does not import (it has the
+    standard library only, and sits below ``runtime.py``):
+
+    * ``load_policy(path)``: the policy (``runtime.Policy.load``; a bad file
+      raises a ValueError);
+    * ``links``: openers of further ``--robot`` kinds, ``kind → opener(config,
+      where, map_file) -> link``: ``tdlab drive`` gives ``sim``
+      (:mod:`tdlab.emulator.drive`); serial and I²C are this package's own;
+    * ``read_yaml(text, source) -> data``: reads a ``.yaml`` configuration
+      (without it the configuration is JSON).
+    """
+    links = dict(links or {})
     parser = build_parser(prog)
     parser.__class__ = _Parser
     try:
@@ -305,10 +321,6 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
     except _ArgumentError as exc:
         print("error: {}".format(exc), file=sys.stderr)
         return BAD_INPUT
-    if __package__ == "tdlab.device":
-        from tdlab.runtime import Policy, PolicyError
-    else:  # this folder copied beside runtime.py onto the robot
-        from runtime import Policy, PolicyError
 
     link = sensors = pose = log = None
     try:
@@ -317,11 +329,14 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         if args.rate is not None and not 0 < args.rate <= 1000:
             raise ConfigError("--rate: needs 0 < HZ ≤ 1000 (got {:g})".format(args.rate))
         kind, where = parse_robot(args.robot)
-        policy = Policy.load(args.policy)
+        if kind == "sim" and "sim" not in links:
+            raise MissingPackage("--robot sim needs tdlab (the sim is its emulated robot): run tdlab drive --robot sim "
+                                 "where tdlab is installed (pip install tdlab); a robot drives over serial: or i2c:")
+        policy = load_policy(args.policy)
         if "CollisionAvoidance" not in policy.env_id:
             raise ConfigError("{}: a policy for {} cannot drive a robot (it needs tdlab/CollisionAvoidance-v0)"
                               .format(args.policy, policy.env_id))
-        config = load_config(args.config)
+        config = load_config(args.config, read_yaml)
         config.check_policy(policy)
         rate = args.rate or 1000.0 / config.motion_ms
         period_ms = 1000.0 / rate
@@ -340,8 +355,8 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         if kind == "sim" and config.sensor_source != "link":
             raise ConfigError("config.sensors.source: the sim robot reports its rays over the link (got gpio)")
         check_new(args.log)  # refused now; the file itself is created when the drive starts
-        if kind == "sim":
-            link = SimLink(config, map_file=args.map)
+        if kind in links:
+            link = links[kind](config, where, map_file=args.map)
         elif kind == "serial":
             link = SerialLink(where["port"], where["baud"], config.ack_timeout_ms, config.retries, config.stop_code)
         else:
@@ -360,7 +375,7 @@ def main(argv=None, prog: str = "runtime.py drive") -> int:
         if kind != "i2c" or config.i2c_mode == "framed":  # one-byte I²C has no answers to wait for
             # The robot's WELCOME names its sensors: a configuration that reads them at other angles is refused.
             link.wait_ready(config.startup_ms, rays=config.rays if config.sensor_source == "link" else None)
-    except (ConfigError, PolicyError, MissingPackage, ValueError, PoseError) as exc:
+    except (ConfigError, MissingPackage, ValueError, PoseError) as exc:  # a bad policy file: a ValueError
         _close_all(sensors, pose, link, log)
         print("error: {}".format(exc), file=sys.stderr)
         return BAD_INPUT

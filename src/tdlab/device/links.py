@@ -1,4 +1,7 @@
-"""Links from the computer to the motor controller: serial (framed), I²C (one byte or framed), in-process sim.
+"""Links from the computer to the motor controller: serial (framed), I²C (one byte or framed).
+
+The in-process sim link (``--robot sim``) is tdlab's emulated robot: :mod:`tdlab.emulator.sim_link`, which
+``tdlab drive`` hands to the drive loop (this package imports nothing of tdlab beyond ``runtime.py``).
 
 Standard library only; pyserial and smbus2 are imported when their backend is
 chosen (:func:`require` names the missing package in one line).  Every link has
@@ -306,47 +309,6 @@ class I2CLink(FramedLink):
 
     def close(self) -> None:
         _close_quietly(self._bus)
-
-
-class SimLink(FramedLink):
-    """The tdlab arena standing in for the robot, in this process (``--robot sim``; needs tdlab).
-
-    Frames go through the same firmware model as the emulated robot
-    (``tdlab.emulator``), without a serial line: no bytes are lost.
-    """
-
-    name = "sim"
-
-    def __init__(self, config, map_file=None):
-        super().__init__(config.ack_timeout_ms, config.retries, config.stop_code)
-        try:
-            from tdlab.emulator.robot import EmulatedRobot
-        except ImportError as exc:
-            raise MissingPackage("the sim backend needs tdlab itself (pip install tdlab): {}".format(exc)) from None
-        self.robot = EmulatedRobot(map_file=map_file, rays=config.rays, start=config.start,
-                                   units_per_metre=config.units_per_metre, watchdog_ms=int(config.watchdog_ms))
-        arena = self.robot.arena
-        for key, mine, theirs in (("target", config.target, arena.target),
-                                  ("target_point", config.target_point, arena.target_point),
-                                  ("car", config.car, arena.car)):
-            if [float(v) for v in mine] != [float(v) for v in theirs]:
-                from .config import ConfigError
-
-                raise ConfigError("config.arena.{}: {} is not the sim map's {} {}; give the map's values".format(
-                    key, mine, key, list(theirs)))
-        if self.robot.contact:
-            from .config import ConfigError
-
-            raise ConfigError("config.arena.start: the car at {} touches a wall of the sim map".format(config.start))
-        self._reply = None
-
-    def _send(self, body: bytes) -> None:
-        self._reply = self.robot.receive(body)
-
-    def _answers(self, deadline: float):
-        reply, self._reply = self._reply, None
-        if reply is not None:
-            yield frames.unpack_body(reply)
 
 
 def check_rays(rays, welcome: frames.Welcome) -> None:

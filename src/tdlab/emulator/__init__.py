@@ -7,4 +7,8 @@
   ``tdlab/CollisionAvoidance-v0`` (its kernel moves the car and casts the rays).
 * :mod:`.serve`: ``tdlab emulate-robot``, the robot on a pseudo-terminal,
   with fault injection and an event log.
+* :mod:`.sim_link`: ``--robot sim``, that robot in the drive's own process;
+  :mod:`.drive`: ``tdlab drive``, the device's drive loop given tdlab's
+  policy reader, the sim robot and a YAML reader (the device side, standard
+  library only, imports none of them: this package imports it, not the reverse).
 """
