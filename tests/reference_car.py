@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from tdlab.engine.python_runner import make_env
-from tdlab.engine.random import env_seed
+from tdlab.streams import env_seed
 from tdlab.envs import mountain_car
 
 

@@ -13,7 +13,7 @@ from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
 import tdlab
-from tdlab.engine.random import counter_uniform, draw_key, kernel_state, normal, uniform
+from tdlab.streams import counter_uniform, draw_key, kernel_state, normal, uniform
 from tdlab.envs import cliff_walking as cw
 from tdlab.envs import maximization_bias as mb
 from tdlab.envs.compiled import COMPILED_ENVS

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tdlab.engine.random import kernel_state
+from tdlab.streams import kernel_state
 from tdlab.envs import cartpole
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from tdlab.api import prepare
 from tdlab.engine import simulate
-from tdlab.engine.random import kernel_state
+from tdlab.streams import kernel_state
 from tdlab.envs import cartpole
 from tdlab.exploration.schedules import encode, epsilon_at
 from tdlab.features.random_units import ACTIVATION_CODE, compute

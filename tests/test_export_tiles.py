@@ -12,7 +12,7 @@ import tdlab
 from tdlab import runtime
 from tdlab.agent import load_agent
 from tdlab.engine.python_runner import make_env
-from tdlab.engine.random import env_seed
+from tdlab.streams import env_seed
 from tdlab.experiment.study import expand
 from tdlab.export import export_policy
 from tdlab.features import tiles as T

@@ -9,7 +9,7 @@ import pytest
 import tdlab
 from tdlab.engine.agents import make_agent
 from tdlab.engine.python_runner import Featurizer
-from tdlab.engine.random import init_generator
+from tdlab.streams import init_generator
 from tdlab.errors import UserError
 from tdlab.experiment.study import expand, validate
 from tdlab.features import fourier, normalize, polynomial, rbf
@@ -206,7 +206,7 @@ def reference_run(agent, study, python_path):
     ``python_path``: on Gymnasium's own env, seeded as the python path seeds it;
     otherwise on tdlab's kernel with the agent's stream, as the compiled engine runs it.
     """
-    from tdlab.engine.random import kernel_state
+    from tdlab.streams import kernel_state
     from tdlab.learners import td
 
     w = np.zeros_like(agent.w)

@@ -24,7 +24,7 @@ def test_greedy_first_takes_the_lowest_index_on_ties():
 
 
 def test_choose_is_random_on_ties_while_training_and_lowest_index_when_evaluated():
-    from tdlab.engine.random import kernel_state
+    from tdlab.streams import kernel_state
 
     rng = kernel_state(0, 0)
     q = np.zeros(3)

@@ -9,7 +9,7 @@ from tdlab.engine import build_agents
 from tdlab.engine.assemble import step_module
 from tdlab.engine.parts import LEARNERS, RULES, parts_of
 from tdlab.engine.python_runner import Featurizer
-from tdlab.engine.random import kernel_state
+from tdlab.streams import kernel_state
 from tdlab.experiment.study import expand
 from tdlab.exploration.schedules import encode, epsilon_at
 from tdlab.learners import linear, td

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tdlab.engine.random import kernel_state
+from tdlab.streams import kernel_state
 from tdlab.learners import q_learning, sarsa, td
 
 

@@ -6,7 +6,7 @@ import pytest
 import tdlab
 from tdlab.engine import build_agents, configuration_spaces
 from tdlab.engine.agents import EpisodeLog
-from tdlab.engine.random import kernel_state
+from tdlab.streams import kernel_state
 from tdlab.engine.state import PopulationState
 from tdlab.errors import UserError
 from tdlab.experiment.study import expand, validate

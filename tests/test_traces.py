@@ -8,7 +8,7 @@ from tdlab.api import prepare
 from tdlab.engine import build_agents, simulate
 from tdlab.engine.assemble import step_module
 from tdlab.engine.parts import LEARNERS, RULES, parts_of
-from tdlab.engine.random import kernel_state
+from tdlab.streams import kernel_state
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.errors import UserError
 from tdlab.experiment.study import expand

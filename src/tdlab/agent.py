@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from tdlab.engine.agents import Agent, observation_bounds
-from tdlab.engine.random import init_generator
+from tdlab.streams import init_generator
 from tdlab.engine.python_runner import Featurizer, make_env
 from tdlab.errors import UserError
 from tdlab.experiment.config import DenseFeatures, Study, TilesFeatures

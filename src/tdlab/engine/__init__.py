@@ -1,9 +1,9 @@
 """The population engine: configurations × seeds → agents → episode records.
 
-The package's names load their modules when first used (PEP 562): the random
-streams that environments and features use (:mod:`tdlab.engine.random`) must
-be importable without the rest of the engine, and ``import tdlab.engine``
-alone costs nothing.  See :mod:`tdlab.engine.build` for ``simulate``,
+The package's names load their modules when first used (PEP 562), so
+``import tdlab.engine`` alone costs nothing.  The random streams the agents,
+environments and learners draw from are below the engine, in
+:mod:`tdlab.streams` (parts never import the engine: ``docs/design.md``).  See :mod:`tdlab.engine.build` for ``simulate``,
 ``build_agents`` and ``configuration_spaces``.
 """
 

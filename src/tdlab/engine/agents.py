@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tdlab.engine.random import STREAM_EVAL, init_generator, kernel_state
+from tdlab.streams import STREAM_EVAL, init_generator, kernel_state
 from tdlab.engine.records import EpisodeLog  # noqa: F401  (the log's home before records streamed)
 from tdlab.experiment.config import (BinsFeatures, DenseFeatures, RandomUnitsFeatures, TilesFeatures, UniformInit,
                                      VisitCountStepSize)

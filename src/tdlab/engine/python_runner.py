@@ -18,7 +18,7 @@ from tdlab.engine.assemble import step_module
 from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.episodes import EVAL, TRAIN, episode_slot
 from tdlab.engine.parts import parts_of
-from tdlab.engine.random import STREAM_EVAL_ENV_SEED, env_seed
+from tdlab.streams import STREAM_EVAL_ENV_SEED, env_seed
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.envs.user_modules import import_env_modules
 from tdlab.exploration.schedules import VISITS, encode, epsilon_at

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-from tdlab.engine.random import uniform
+from tdlab.streams import uniform
 
 GRAVITY = 9.8  # m/s²
 MASS_CART = 1.0  # kg

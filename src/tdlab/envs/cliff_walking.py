@@ -28,7 +28,7 @@ uniform u: the first outcome whose cumulative probability (1/3, 1/3 + 1/3, 1)
 exceeds u.  The kernel's ``step`` has no random stream, so ``reset`` draws a
 53-bit key from the agent's stream and the episode's k-th step takes uniform
 k of the SplitMix64 sequence seeded by that key
-(:func:`tdlab.engine.random.counter_uniform`).  Not slippery, the kernel
+(:func:`tdlab.streams.counter_uniform`).  Not slippery, the kernel
 draws nothing (Gymnasium's env still draws one uniform per step and ignores it).
 """
 
@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tdlab.engine.random import counter_uniform, draw_key
+from tdlab.streams import counter_uniform, draw_key
 from tdlab.envs.shapes import cliff_walking_states as n_states_of  # noqa: F401  (light: the estimate reads it)
 
 N_ROWS = 4

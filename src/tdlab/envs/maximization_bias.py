@@ -63,7 +63,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from tdlab.engine.random import normal
+from tdlab.streams import normal
 from tdlab.envs.shapes import maximization_bias_actions as n_actions_of  # noqa: F401  (light: the estimate reads them)
 from tdlab.envs.shapes import maximization_bias_states as n_states_of  # noqa: F401
 

@@ -62,7 +62,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from tdlab.engine.random import uniform
+from tdlab.streams import uniform
 from tdlab.envs import terrain as terrains
 from tdlab.envs.rendered_env import RenderedEnv
 

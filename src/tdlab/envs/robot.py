@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from tdlab.engine.random import uniform
+from tdlab.streams import uniform
 from tdlab.envs.arena import Arena, load_arena
 from tdlab.envs.rendered_env import RenderedEnv
 from tdlab.envs.shapes import THESIS_RAYS  # noqa: F401  (light: the study schema reads it)

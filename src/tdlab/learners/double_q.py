@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tdlab.engine.random import uniform
+from tdlab.streams import uniform
 from tdlab.learners.one_step import episode_start  # noqa: F401  (nothing to reset)
 from tdlab.learners.td import greedy, td_error
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from tdlab.engine.random import integer, uniform
+from tdlab.streams import integer, uniform
 
 @njit(cache=True)
 def td_error(reward, gamma, q_sa, v_next, terminated):

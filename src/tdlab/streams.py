@@ -1,4 +1,4 @@
-"""Per-agent random streams.
+"""Per-agent random streams (below the engine: the parts — environments, learners — draw from them too).
 
 Every agent owns a random stream derived from ``(root seed, seed index)`` with
 NumPy's :class:`~numpy.random.SeedSequence`.  Keying the stream by the *seed
