@@ -8,17 +8,15 @@ agent from the same weights.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from tdlab.streams import STREAM_EVAL, init_generator, kernel_state
 from tdlab.engine.records import EpisodeLog  # noqa: F401  (the log's home before records streamed)
-from tdlab.experiment.config import (BinsFeatures, DenseFeatures, RandomUnitsFeatures, TilesFeatures, UniformInit,
-                                     VisitCountStepSize)
-from tdlab.experiment.study import Configuration
 from tdlab.features import tiles
-from tdlab.features.dense import DenseMap, draw_dense_map
+from tdlab.features.dense import KIND_CODE as DENSE_KINDS, DenseMap, draw_dense_map
 from tdlab.features.random_units import ACTIVATION_CODE
+from tdlab.streams import STREAM_EVAL, init_generator, kernel_state
 
 
 @dataclass
@@ -27,7 +25,9 @@ class Agent:
 
     index: int
     seed_index: int
-    configuration: Configuration
+    #: The configuration it runs (a :class:`tdlab.experiment.study.Configuration`, read by attribute: the engine
+    #: imports nothing of the study schema, which sits above it; ``docs/design.md``).
+    configuration: Any
     n_actions: int
     obs_dim: int
     #: Weights w[a, i] (linear) or the table Q stored action-major as w[a, s]; double Q-learning's Q1.
@@ -81,7 +81,7 @@ class Agent:
     @property
     def activation_code(self) -> int:
         features = self.study.features
-        return ACTIVATION_CODE[features.activation] if isinstance(features, RandomUnitsFeatures) else 0
+        return ACTIVATION_CODE[features.activation] if features.kind == "random_units" else 0
 
 
 def observation_bounds(study) -> tuple[np.ndarray, np.ndarray, np.dtype]:
@@ -109,13 +109,13 @@ _BOUNDS: dict[tuple, tuple[np.ndarray, np.ndarray, np.dtype]] = {}
 
 def n_table_states(features, n_discrete: int | None) -> int:
     """Number of rows of a table for these features (bins or a Discrete space)."""
-    if isinstance(features, BinsFeatures):
+    if features.kind == "bins":
         return features.n_states
     assert n_discrete is not None
     return n_discrete
 
 
-def make_agent(index: int, seed_index: int, configuration: Configuration, obs_dim: int, n_actions: int,
+def make_agent(index: int, seed_index: int, configuration, obs_dim: int, n_actions: int,
                n_discrete: int | None = None, w_out: np.ndarray | None = None,
                visits_out: np.ndarray | None = None, w2_out: np.ndarray | None = None) -> Agent:
     """Draw agent ``index`` (seed ``seed_index`` of ``configuration``) ready to learn.
@@ -130,7 +130,7 @@ def make_agent(index: int, seed_index: int, configuration: Configuration, obs_di
     agent = _make_agent(index, seed_index, configuration, obs_dim, n_actions, n_discrete, w_out, visits_out)
     if configuration.study.learner.rule == "double_q":
         q_init = configuration.study.learner.q_init
-        if isinstance(q_init, UniformInit):
+        if getattr(q_init, "kind", None) == "uniform":  # else a number
             # Q2 continues the initialisation stream after Q1 (only tabular learners draw Q₀).
             rng = init_generator(configuration.study.seed, seed_index)
             rng.uniform(q_init.low, q_init.high, size=agent.w.shape)
@@ -146,24 +146,24 @@ def _make_agent(index, seed_index, configuration, obs_dim, n_actions, n_discrete
     rng = init_generator(study.seed, seed_index)
     features = study.features
     eval_rng = kernel_state(study.seed, seed_index, STREAM_EVAL)
-    if isinstance(features, TilesFeatures):
+    if features.kind == "tiles":
         coding = tiles.tile_coding(features, obs_dim, lambda: observation_bounds(study))
         keys, slots, counts = tiles.new_table(features.iht_size, obs_dim)
         w = _into(w_out, np.zeros((n_actions, features.iht_size)))  # tiles3's indices are the columns of w
         return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
                      eval_rng=eval_rng, iht_keys=keys, iht_slots=slots, iht_counts=counts, tile_coding=coding)
-    if isinstance(features, DenseFeatures):
+    if features.kind in DENSE_KINDS:
         dense = draw_dense_map(study, obs_dim, rng, lambda: observation_bounds(study))
         w = _into(w_out, np.zeros((n_actions, dense.n_features)))
         return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
                      dense.W, dense.b, eval_rng=eval_rng, dense=dense)
     shape = (n_actions, n_table_states(features, n_discrete))
     q_init = study.learner.q_init
-    if isinstance(q_init, UniformInit):
+    if getattr(q_init, "kind", None) == "uniform":  # else a number
         w = _into(w_out, rng.uniform(q_init.low, q_init.high, size=shape))
     else:
         w = _into(w_out, np.full(shape, q_init, dtype=np.float64))
-    visits = (_into(visits_out, np.zeros(shape)) if isinstance(study.learner.alpha, VisitCountStepSize)
+    visits = (_into(visits_out, np.zeros(shape)) if getattr(study.learner.alpha, "kind", None) == "visits"
               else np.zeros((0, 0)))
     return Agent(index, seed_index, configuration, n_actions, obs_dim, w, kernel_state(study.seed, seed_index),
                  eval_rng=eval_rng, visits=visits)

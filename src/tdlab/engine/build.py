@@ -18,12 +18,11 @@ from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.population import run_agents
 from tdlab.engine.python_runner import make_env
 from tdlab.engine.spaces import Spaces, check_features, kernel_spaces, uses_compiled  # noqa: F401  (light)
+from tdlab.envs import require_registered
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.envs.user_modules import import_env_modules
 from tdlab.errors import UserError
-from tdlab.experiment.precheck import require_registered
 from tdlab.features.discrete import discrete_index
-from tdlab.experiment.study import Configuration
 
 
 
@@ -77,7 +76,7 @@ def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
     return Spaces(on_kernel, obs_dim, n_actions, n_discrete, int(cap), len(spec.stats) if spec else 0)
 
 
-def build_agents(configurations: list[Configuration], engine: Engine = "auto",
+def build_agents(configurations: list, engine: Engine = "auto",
                  spaces: list[Spaces] | None = None) -> tuple[list[Agent], list[bool]]:
     """Every agent of the study (configuration-major), and whether each runs compiled.
 

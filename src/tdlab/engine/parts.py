@@ -64,8 +64,8 @@ from typing import Callable
 import numpy as np
 
 from tdlab.envs.compiled import COMPILED_ENVS
-from tdlab.experiment.config import BinsFeatures, DenseFeatures, TilesFeatures, VisitCountStepSize
 from tdlab.features import normalize
+from tdlab.features.dense import KIND_CODE as DENSE_KINDS
 
 #: The names of each role's contract that a part binds (functions, then constants).
 CONTRACT = {
@@ -272,8 +272,8 @@ def parts_of(agent, env_id: str | None = None) -> PartSet:
     """The parts an agent's kernel is made of (``env_id``: a compiled id; None for the python path's env)."""
     study = agent.study
     features = study.features
-    dense = isinstance(features, DenseFeatures)
-    if isinstance(features, TilesFeatures):
+    dense = features.kind in DENSE_KINDS
+    if features.kind == "tiles":
         env = env_part(env_id) if env_id is not None else None
         return PartSet(env, SCALES[normalize.NONE], ENCODERS["tiles"], LEARNERS["sparse_linear"],
                        rule_part(study.learner))
@@ -286,8 +286,8 @@ def parts_of(agent, env_id: str | None = None) -> PartSet:
         learner = LEARNERS["linear_scaled" if agent.dense.alpha_scale is not None else "linear"]
     else:
         scale = SCALES[normalize.NONE]
-        learner = LEARNERS["tabular_visits" if isinstance(study.learner.alpha, VisitCountStepSize) else "tabular"]
-    encoder = ENCODERS[features.kind if dense or isinstance(features, BinsFeatures) else "discrete"]
+        learner = LEARNERS["tabular_visits" if getattr(study.learner.alpha, "kind", None) == "visits" else "tabular"]
+    encoder = ENCODERS[features.kind if dense or features.kind == "bins" else "discrete"]
     env = env_part(env_id) if env_id is not None else None
     return PartSet(env, scale, encoder, learner, rule_part(study.learner))
 

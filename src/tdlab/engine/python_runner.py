@@ -22,7 +22,6 @@ from tdlab.streams import STREAM_EVAL_ENV_SEED, env_seed
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.envs.user_modules import import_env_modules
 from tdlab.exploration.schedules import VISITS, encode, epsilon_at
-from tdlab.experiment.config import DiscreteFeatures
 from tdlab.features import tiles
 from tdlab.features.discrete import discrete_index
 from tdlab.learners import td
@@ -80,7 +79,7 @@ class Featurizer:
             self._tiles_F = (coding.tiles, coding.widths, agent.iht_keys, agent.iht_slots, agent.iht_counts,
                              np.zeros(n - 1, dtype=np.int64), np.zeros(n, dtype=np.int64))
             return
-        if isinstance(self.features, DiscreteFeatures):
+        if self.features.kind == "discrete":
             if observation_space is None:
                 env = make_env(agent.study)
                 observation_space = env.observation_space

@@ -1,7 +1,8 @@
 """A configuration's spaces and step cap: what its agents' arrays and the run's estimate are sized by.
 
-Light on purpose (the standard library, the study schema and the table of
-compiled environments, no numpy, numba or Gymnasium): :func:`known_spaces`
+Light on purpose (the standard library and the table of compiled
+environments, no numpy, numba or Gymnasium; the study is read by attribute,
+the engine imports nothing of its schema): :func:`known_spaces`
 gives the spaces of a configuration on a compiled environment from the
 table alone, so that the command line can estimate a run and refuse one that
 cannot fit before it imports the engine.  The engine's
@@ -16,7 +17,6 @@ from typing import NamedTuple
 from tdlab.engine import Engine
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.errors import UserError
-from tdlab.experiment.config import BinsFeatures, DiscreteFeatures
 
 
 class Spaces(NamedTuple):
@@ -41,15 +41,15 @@ def uses_compiled(study, engine: Engine) -> bool:
 def check_features(study, obs_dim: int, n_discrete: int | None) -> None:
     """Refuse features that do not fit the environment's observations (or a heat map's axes)."""
     features = study.features
-    if n_discrete is not None and not isinstance(features, DiscreteFeatures):
+    if n_discrete is not None and features.kind != "discrete":
         raise UserError(f"features.kind: {study.env.id} has Discrete observations; use features.kind: discrete "
                         f"with learner.kind: tabular (got {features.kind!r})")
-    if n_discrete is None and isinstance(features, DiscreteFeatures):
+    if n_discrete is None and features.kind == "discrete":
         raise UserError(f"features.kind: {study.env.id} has Box observations, which are no table index; "
                         "give features (kind: bins with bins, low and high; or random_units with learner.kind: "
                         "linear); 'discrete', also the default of a tabular learner without features, is for "
                         "Discrete observations")
-    if isinstance(features, BinsFeatures) and len(features.bins) != obs_dim:
+    if features.kind == "bins" and len(features.bins) != obs_dim:
         raise UserError(f"features.bins: {study.env.id} observations have {obs_dim} dimensions, "
                         f"got bins for {len(features.bins)}")
     heatmap = study.plots.value_heatmap

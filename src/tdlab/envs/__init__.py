@@ -28,4 +28,14 @@ def register_envs(gym=None) -> None:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=cap)
 
 
+def require_registered(env_id: str) -> None:
+    """Refuse an ``env.id`` that Gymnasium does not know (tdlab's own are registered on its import)."""
+    import gymnasium as gym
+
+    from tdlab.errors import UserError
+
+    if env_id not in gym.envs.registry:
+        raise UserError(f"env.id: unknown environment {env_id!r} (not registered with Gymnasium)")
+
+
 when_imported("gymnasium", register_envs)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from tdlab.engine import Engine
 from tdlab.engine.spaces import known_spaces, uses_compiled
-from tdlab.errors import UserError
+from tdlab.envs import require_registered
 from tdlab.experiment.budget import estimate
 
 
@@ -48,10 +48,3 @@ def refuse_before_the_engine(configurations, engine: Engine) -> None:
     budget.check_memory()
     budget.check_steps()
 
-
-def require_registered(env_id: str) -> None:
-    """Refuse an ``env.id`` that Gymnasium does not know (tdlab's own are registered on its import)."""
-    import gymnasium as gym
-
-    if env_id not in gym.envs.registry:
-        raise UserError(f"env.id: unknown environment {env_id!r} (not registered with Gymnasium)")
