@@ -18,6 +18,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from numba import njit
 
 from tdlab.engine.agents import Agent, observation_bounds
 from tdlab.streams import init_generator
@@ -30,6 +31,22 @@ from tdlab.experiment.study import expand
 from tdlab.learners import sparse_linear, td
 from tdlab.results import rundir
 from tdlab.results.results import Results
+
+
+@njit(cache=True)
+def tile_values_at(w, observations, F, idx, out):
+    """``out[n, a] = q(observations[n], a)`` for each row: its active tiles looked up (never inserted), then summed.
+
+    ``F`` is the tiles encoder's tuple (:func:`tdlab.features.tiles.encode`)
+    and ``idx`` an int64 scratch of ``tilings`` entries.  One compiled loop
+    over the rows calls, row by row, the functions of the python path's
+    one-observation call (so the values are the same), without a Python call
+    per observation (a cost-to-go grid has thousands).  It lives here, above
+    the encoder and the learner it joins: parts never import one another.
+    """
+    for n in range(observations.shape[0]):
+        tiles.encode(observations[n], F, idx, False)
+        sparse_linear.values(w, idx, out[n])
 
 
 @dataclass
@@ -63,7 +80,7 @@ class TrainedAgent:
         """``q(s, a)`` for each row ``s`` of ``observations`` (N × observation size): an N × actions array.
 
         Row ``n`` equals ``q_values(observations[n])``.  A tile-coded agent's
-        rows go through one compiled loop (:func:`tdlab.learners.sparse_linear.values_at`),
+        rows go through one compiled loop (:func:`tile_values_at`),
         the others through :meth:`q_values` row by row.
         """
         observations = np.ascontiguousarray(observations, dtype=np.float64)
@@ -73,8 +90,8 @@ class TrainedAgent:
         if coding is None:
             return np.array([self.q_values(row) for row in observations]).reshape(len(observations), self.w.shape[0])
         q = np.zeros((len(observations), self.w.shape[0]))
-        sparse_linear.values_at(self.w, observations, self._featurize.tiles_encoder(),
-                                np.zeros(coding.tilings, dtype=np.int64), q)
+        tile_values_at(self.w, observations, self._featurize.tiles_encoder(),
+                       np.zeros(coding.tilings, dtype=np.int64), q)
         return q
 
     def act(self, observation) -> int:

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 from numba import njit
 
-from tdlab.features import tiles
 from tdlab.learners import traces
 
 
@@ -55,21 +54,6 @@ def values(w, idx, q):
     """Write ``q[a] = value(w, a, idx)`` for every action ``a``."""
     for a in range(w.shape[0]):
         q[a] = value(w, a, idx)
-
-
-@njit(cache=True)
-def values_at(w, observations, F, idx, out):
-    """``out[n, a] = q(observations[n], a)`` for each row: its active tiles looked up (never inserted), then summed.
-
-    ``F`` is the tiles encoder's tuple (:func:`tdlab.features.tiles.encode`)
-    and ``idx`` an int64 scratch of ``tilings`` entries.  One compiled loop
-    over the rows calls, row by row, the functions of the python path's
-    one-observation call (so the values are the same), without a Python call
-    per observation (a cost-to-go grid has thousands).
-    """
-    for n in range(observations.shape[0]):
-        tiles.encode(observations[n], F, idx, False)
-        values(w, idx, out[n])
 
 
 @njit(cache=True)
