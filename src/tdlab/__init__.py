@@ -11,7 +11,7 @@ answers at once.  Before any of them loads, numba's cache folder is chosen and
 tdlab's environments are registered with Gymnasium on its first import.
 """
 
-__version__ = "0.1.0"
+from tdlab._version import __version__  # noqa: E402
 
 from tdlab import _compile_cache  # noqa: E402,F401  (numba's cache folder, set when numba is imported)
 

@@ -140,7 +140,8 @@ def _gather(prepared: Prepared, outcome, start: float, clock: SimulationClock) -
         if agent.tile_coding is not None:  # tile coding's index hash table is learned state too
             for name in ("iht_keys", "iht_slots", "iht_counts"):
                 learned[f"{agent.index}/{name}"] = getattr(agent, name)
-    from tdlab import __version__, provenance
+    from tdlab import provenance
+    from tdlab._version import __version__
 
     run_info = {
         "tdlab": __version__,

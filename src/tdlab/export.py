@@ -31,7 +31,7 @@ SUFFIX = ".json"
 
 def policy_dict(trained: TrainedAgent) -> dict:
     """The ``tdlab-policy`` mapping (format version 1) of a trained agent's greedy policy."""
-    from tdlab import __version__
+    from tdlab._version import __version__
 
     study = trained.study
     features = study.features

@@ -166,7 +166,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
     if the shard finished before the board was read, from its result (its
     arrival less its own simulation seconds).  ``progress(0, 0)`` says so.
     """
-    import tdlab
+    from tdlab._version import __version__
     from tdlab.executors.resume import KeptWork, source_fingerprint
 
     clock = clock if clock is not None else SimulationClock()
@@ -192,7 +192,7 @@ def run_ray(agents: list[Agent], compiled: list[bool], log: EpisodeLog, next_epi
             rows = shard.rows
             shard_log = log_rows(log, rows)
             payload = ShardInput(shard.number, [agents[k] for k in rows], [compiled[k] for k in rows], shard_log,
-                                 next_episode[rows].copy(), tdlab.__version__, source, driver_path())
+                                 next_episode[rows].copy(), __version__, source, driver_path())
             pending[task.remote(payload, board)] = shard
         shown: dict[int, tuple[int, int]] = {}
 

@@ -81,7 +81,7 @@ def engines_of(compiled: list[bool]) -> str:
 
 def run_identity(study_seeds: int, root_seed: int, compiled: list[bool]) -> dict[str, Any]:
     """What a run's results depend on besides the study mapping itself."""
-    from tdlab import __version__
+    from tdlab._version import __version__
 
     return {"format": FORMAT, "tdlab": __version__, "source": source_fingerprint(), "seeds": study_seeds,
             "seed": root_seed, "agents": len(compiled), "engine": engines_of(compiled)}

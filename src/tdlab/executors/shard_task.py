@@ -129,11 +129,11 @@ def run_shard(shard: ShardInput, board=None) -> ShardOutput:
     """Run one shard to its end (the body of the Ray task)."""
     import numba
 
-    import tdlab
+    from tdlab._version import __version__
 
     here = source_fingerprint()
-    if tdlab.__version__ != shard.tdlab_version or here != shard.source:
-        raise RuntimeError(f"node {socket.gethostname()} runs tdlab {tdlab.__version__} (source {here}), the driver "
+    if __version__ != shard.tdlab_version or here != shard.source:
+        raise RuntimeError(f"node {socket.gethostname()} runs tdlab {__version__} (source {here}), the driver "
                            f"tdlab {shard.tdlab_version} (source {shard.source}): install the same tdlab on every node")
     numba.set_num_threads(min(task_cpus(), numba.config.NUMBA_NUM_THREADS))
     make_writable(shard)

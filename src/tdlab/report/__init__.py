@@ -61,7 +61,7 @@ def _check_runs(runs: Iterable[str | Path] | str | Path) -> list[Path]:
 def build_context(runs: Iterable[str | Path] | str | Path, curves: list[str] | None = None,
                   title: str | None = None) -> dict:
     """Everything the page shows, read from the run folders (nothing is written)."""
-    from tdlab import __version__
+    from tdlab._version import __version__
     from tdlab.report import compare
     from tdlab.report.overlay import draw_overlay
     from tdlab.report.run_view import Figure, png_size, read_run, data_uri
