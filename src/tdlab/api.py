@@ -3,7 +3,8 @@
 >>> import tdlab
 >>> results = tdlab.run("lab7-linear-cartpole", seeds=3, episodes=200)
 >>> results.summary            # one row per configuration
->>> results.save("runs/lab7")  # config.yaml, episodes.parquet, summary.csv, plots/
+>>> from tdlab.plots import plot_results
+>>> results.save("runs/lab7", plots=plot_results)  # config.yaml, episodes.parquet, summary.csv, plots/
 
 >>> tdlab.run("lab7-linear-cartpole", executor="ray", address="auto", out="runs/lab7", resume=True)
 
@@ -139,7 +140,8 @@ def _gather(prepared: Prepared, outcome, start: float, clock: SimulationClock) -
         if agent.tile_coding is not None:  # tile coding's index hash table is learned state too
             for name in ("iht_keys", "iht_slots", "iht_counts"):
                 learned[f"{agent.index}/{name}"] = getattr(agent, name)
-    from tdlab import __version__, provenance
+    from tdlab import provenance
+    from tdlab._version import __version__
 
     run_info = {
         "tdlab": __version__,
@@ -222,8 +224,11 @@ def write_run_folder(results: Results, out: str | Path, *, plots: bool = True,
     """
     from tdlab.errors import FiguresFailed
 
+    drawer = None
+    if plots:
+        from tdlab.plots import plot_results as drawer
     try:
-        return results.save(out, force=True, plots=plots, before_figures=before_figures)
+        return results.save(out, force=True, plots=drawer, before_figures=before_figures)
     except FiguresFailed:
         raise
     except Exception as exc:  # noqa: BLE001 - see the docstring: the message must say what is kept

@@ -88,7 +88,8 @@ class TuneRecorder:
         """Write trials.csv, best.yaml (once a trial finished) and tune.json; with ``final``, the figures too."""
         import yaml
 
-        from tdlab import __version__, provenance
+        from tdlab import provenance
+        from tdlab._version import __version__
         import optuna
 
         table = trials_table(self.study)
