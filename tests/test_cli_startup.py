@@ -64,7 +64,15 @@ def refused_inputs(tmp_path: Path) -> dict[str, list[str]]:
     (tmp_path / "unknown-env.yaml").write_text(yaml.safe_dump(tiny_linear_study(env={"id": "NoSuchEnv-v0"})))
     good = tmp_path / "good.yaml"
     good.write_text(yaml.safe_dump(tiny_linear_study()))
+    searched = tmp_path / "search.yaml"
+    searched.write_text(yaml.safe_dump({**tiny_linear_study(grid={}),
+                                        "search": {"exploration.epsilon": {"low": 0.0, "high": 2.0}}}))
+    tune_out = ["--trials", "4", "--out", str(tmp_path / "tuned")]
     return {
+        "tune without a search section": ["tune", str(good), *tune_out],
+        "tune with a range beyond a key's bounds": ["tune", str(searched), *tune_out],
+        "tune with an unknown objective": ["tune", str(searched), *tune_out, "--objective", "reward"],
+        "tune with an unknown sampler": ["tune", str(searched), *tune_out, "--sampler", "bayes"],
         "missing file": ["run", str(tmp_path / "missing.yaml")],
         "unknown preset": ["run", "no-such-preset"],
         "boolean for a number": ["run", str(tmp_path / "boolean.yaml")],
