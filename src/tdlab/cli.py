@@ -15,7 +15,6 @@ nothing written.
 
 from __future__ import annotations
 
-import math
 import sys
 from contextlib import ExitStack
 from pathlib import Path
@@ -90,41 +89,19 @@ def presets() -> None:
         out.print(f"{name.ljust(column)}{text}", markup=False, highlight=False, soft_wrap=True)
 
 
-def _format(mean: float, low: float | None = None, high: float | None = None) -> str:
-    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
-        return "—"
-    if low is None:
-        return f"{mean:.2f}"
-    return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
-
-
 def print_summary(summary) -> None:
-    """The end-of-run table: final return with 95% CI, IQM, test return, divergences."""
+    """The end-of-run table (:func:`tdlab.results.final_table.final_table`): final return with 95% CI, IQM, test return, divergences."""
+    from tdlab.results.final_table import final_table
+
+    headers, rows = final_table(summary)
     table = Table(title="final performance per configuration (over seeds)", header_style="bold")
-    table.add_column("configuration", overflow="fold", min_width=24)
-    table.add_column("seeds", justify="right")
-    table.add_column("return, last 10% (mean [95% CI])", justify="right")
-    table.add_column("IQM", justify="right")
-    has_test = "test_return_mean" in summary.columns
-    if has_test:
-        table.add_column("greedy test return", justify="right")
-    has_success = "train_success_rate" in summary.columns
-    if has_success:
-        table.add_column("success train / test", justify="right")
-    table.add_column("diverged", justify="right")
-    for _, row in summary.iterrows():
-        cells = [escape(printable(row["label"])), str(row["seeds"]),  # user text: no markup, no control codes
-                 _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
-                 _format(row["final_return_iqm"])]
-        if has_test:
-            cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
-        if has_success:
-            test_rate = row.get("test_success_rate_mean", float("nan"))
-            train_rate = row["train_success_rate"]
-            cells.append(("—" if math.isnan(train_rate) else f"{train_rate:.1%}") + " / "
-                         + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
-        cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
-        table.add_row(*cells)
+    table.add_column(headers[0], overflow="fold", min_width=24)
+    for header in headers[1:]:
+        table.add_column(header, justify="right")
+    for cells in rows:
+        label, *numbers, diverged = cells
+        table.add_row(escape(printable(label)), *numbers,  # user text: no markup, no control codes
+                      f"[red]{diverged}[/]" if diverged != "0" else "0")
     # Piped (CI logs, `| tee`): no terminal width to fit, so keep every column whole.
     if out.is_terminal:
         out.print(table)

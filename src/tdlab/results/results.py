@@ -175,6 +175,25 @@ class Results:
                 raise
             raise FiguresFailed(Path(directory), f"{type(exc).__name__}: {shorten(str(exc), 100)}") from exc
 
+    # ---------------------------------------------------------------- display (Jupyter)
+    def _repr_html_(self) -> str:
+        """The HTML summary Jupyter shows for a cell ending in these results (:mod:`tdlab.results.results_summary`).
+
+        The run's title, its size and seconds, the final table and the learning
+        curves.  The figure is drawn the first time the summary is shown and
+        kept on the object, so showing it again costs nothing.
+        """
+        from tdlab.results.results_summary import learning_curves_png, results_html
+
+        if getattr(self, "_notebook_figure", None) is None:
+            self._notebook_figure = learning_curves_png(self)
+        return results_html(self, self._notebook_figure)
+
+    def __repr__(self) -> str:
+        from tdlab.results.results_summary import results_text
+
+        return results_text(self)
+
     @classmethod
     def load(cls, directory: str | Path, episodes: str = "auto") -> "Results":
         """Read a run folder written by :meth:`save` (no pickle anywhere).
