@@ -168,7 +168,7 @@ def _gather(prepared: Prepared, outcome, start: float, clock: SimulationClock) -
 
 
 def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[str, Any] | None = None,
-        progress: Callable[[int, int], None] | None = None, executor: str = "local", address: str | None = None,
+        progress: Callable[[int, int], None] | bool | None = None, executor: str = "local", address: str | None = None,
         shards: int | None = None, cpus_per_shard: int | None = None, max_retries: int = MAX_RETRIES,
         out: str | Path | None = None, resume: bool = False, force: bool = False, plots: bool = True,
         checkpoint_every: float = CHECKPOINT_EVERY, **overrides: Any) -> Results:
@@ -189,23 +189,62 @@ def run(study: str | Path | dict | Study, *, engine: Engine = "auto", set: dict[
     ``resume=True`` writes the folder without simulating again.  If only the
     figures fail, the folder is written and :class:`~tdlab.errors.FiguresFailed`
     is raised (``tdlab plot OUT`` draws them).
+
+    ``progress``: ``progress(episodes_done, agent_steps)`` is called as the
+    run goes; or ``True`` shows a progress bar (in Jupyter an output of the
+    cell, updated in place; elsewhere rich's bar on stderr), ``False`` none;
+    ``None`` (the default) shows it in Jupyter only, so a script stays quiet.
     """
+    if not (progress is None or isinstance(progress, bool) or callable(progress)):
+        raise TypeError(f"progress: a callable, True, False or None (got {type(progress).__name__})")
     options = ExecutorOptions(executor, address, shards, cpus_per_shard, max_retries, checkpoint_every)
     if out is None:
         if resume:
             from tdlab.errors import UserError
 
             raise UserError("resume: needs out, the folder of the interrupted run")
-        return execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options)
+        return _run_shown(prepare(study, engine=engine, set=set, **overrides), progress, options)
     from tdlab.results import rundir
     from tdlab.results.lock import describe_command
 
     # One writer per folder (refused at once if another run writes it), from the check to the written folder.
     with rundir.sole_writer(out, command=f"tdlab.run(out={str(out)!r}) in {describe_command()}"):
         rundir.check_target(out, force=force, resume=resume)
-        results = execute(prepare(study, engine=engine, set=set, **overrides), progress, executor=options, out=out,
-                          resume=resume)
-        write_run_folder(results, out, plots=plots)  # replaces: the target was checked above (only tdlab's in it)
+        # The folder is written by _run_shown: replaced, as the target was checked above (only tdlab's in it).
+        return _run_shown(prepare(study, engine=engine, set=set, **overrides), progress, options, out, resume, plots)
+
+
+def _run_shown(prepared: Prepared, progress, options: ExecutorOptions, out: str | Path | None = None,
+               resume: bool = False, plots: bool = True) -> Results:
+    """:func:`execute` (then, with ``out``, :func:`write_run_folder`), under a progress bar if one is wanted.
+
+    ``progress`` as :func:`run` takes it: a callback is called and no bar
+    shown; ``True`` a bar; ``False`` none; ``None`` a bar in Jupyter only.
+    """
+    from contextlib import nullcontext
+
+    bar = None
+    clock = SimulationClock()
+    if progress is True or progress is None:
+        from tdlab.progress_bar import RunProgress, in_jupyter
+
+        if progress is True or in_jupyter():
+            from rich.console import Console
+
+            bar = RunProgress(prepared.total_episodes, clock, Console(stderr=True))
+    callback = progress if callable(progress) else (bar.progress if bar is not None else None)
+    with bar if bar is not None else nullcontext():
+        results = execute(prepared, callback, executor=options, out=out, resume=resume,
+                          status=bar.status if bar is not None else None, clock=clock)
+        if bar is not None:
+            bar.finish(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
+        if out is not None:
+            if bar is not None:
+                bar.describe("writing the run folder")
+            write_run_folder(results, out, plots=plots,
+                             before_figures=(lambda: bar.describe("drawing the figures")) if bar is not None else None)
+        if bar is not None:
+            bar.describe("done")
     return results
 
 

@@ -23,7 +23,6 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from tdlab.errors import RunFailed, UserError
@@ -182,11 +181,9 @@ def run(
                   f"{', on Ray' if options.kind == 'ray' else ''})"
                   + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
     from tdlab.executors.clock import SimulationClock
+    from tdlab.progress_bar import RunProgress
 
     clock = SimulationClock()  # run.json's simulation seconds: the bar shows the same clock's reading
-    steps = [0]
-    columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("episodes"), TextColumn("{task.fields[seconds]}"), TextColumn("{task.fields[rate]}")]
     from tdlab.api import write_run_folder
     from tdlab.errors import FiguresFailed, WorkKept
     from tdlab.stopping import Terminated, sigterm_interrupts
@@ -196,28 +193,11 @@ def run(
     signals = ExitStack()
     signals.enter_context(sigterm_interrupts())  # SIGTERM unwinds like Ctrl-C until the folder is written
     try:
-        with Progress(*columns, console=console, transient=False) as bar:
-            task = bar.add_task("training", total=prepared.total_episodes, seconds="", rate="")
-
-            def show_figures(seconds: float, rate: float, advance: int = 0) -> None:
-                """The bar's figures, as the summary line words them: this run's steps over simulation seconds."""
-                bar.update(task, advance=advance, seconds=f"{seconds:.1f} s of simulation",
-                           rate=f"{rate:,.0f} agent-steps/s")
-
-            def progress(done: int, new_steps: int) -> None:
-                # Steps this process simulates (a resume's restored episodes come with none), over
-                # the clock that leaves out compiling (and Ray's start-up): run.json's two figures.
-                steps[0] += new_steps
-                seconds = clock.seconds()
-                show_figures(seconds, steps[0] / seconds if seconds > 0 else 0.0, advance=done)
-
-            def status(text: str) -> None:
-                bar.update(task, description=f"training ({text})")
-
-            results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status,
+        with RunProgress(prepared.total_episodes, clock, console, jupyter=False) as bar:
+            results = execute(prepared, bar.progress, executor=options, out=target, resume=resume, status=bar.status,
                               clock=clock)
             # The bar's last word is the summary's figures (the same steps over the same seconds, from run.json).
-            show_figures(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
+            bar.finish(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
         phase[0] = "writing"
         with console.status("writing the run folder") as writing:
             def drawing() -> None:  # the data files are in place
