@@ -75,7 +75,7 @@ def _no_training_rows(results, configurations: list) -> str:
     every = max((c.study.record.every for c in configurations), default=1)
     fewest = min((c.study.episodes for c in configurations), default=0)
     why = (f" (record.every: {every} keeps one training episode in {every}, and an agent trains {fewest})"
-           if every > fewest else "")
+           if configurations and every > fewest else "")
     return f"no training episode is in the episodes table{why}, so there is no learning curve"
 
 
