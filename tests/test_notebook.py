@@ -264,3 +264,47 @@ def test_progress_true_shows_the_bar_on_stderr_and_a_script_stays_quiet_by_defau
 def test_progress_refuses_what_is_not_a_callback_or_a_flag():
     with pytest.raises(TypeError, match="progress: a callable, True, False or None"):
         tdlab.run(tiny_linear_study(), progress="yes")
+
+
+# ---------------------------------------------------------------- the progress bar as a notebook output
+class FakeHandle:
+    """IPython's display handle, recording each state of the output it would replace."""
+
+    def __init__(self, bundle):
+        self.states = [bundle]
+
+    def update(self, bundle, raw=False):
+        assert raw
+        self.states.append(bundle)
+
+
+class FixedClock:
+    def seconds(self, now=None):
+        return 2.0
+
+
+def test_the_notebook_bar_replaces_one_output_at_most_every_quarter_second(monkeypatch):
+    import IPython.display
+
+    from tdlab import progress_bar
+
+    handles = []
+
+    def display(bundle, raw=False, display_id=False):
+        assert raw and display_id
+        handles.append(FakeHandle(bundle))
+        return handles[-1]
+
+    monkeypatch.setattr(IPython.display, "display", display)
+    moments = iter([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2])
+    monkeypatch.setattr(progress_bar.time, "monotonic", lambda: next(moments))
+    with progress_bar.RunProgress(10, FixedClock(), jupyter=True) as bar:  # shown at 0.0
+        for _ in range(10):  # at 0.1 … 1.0: shown at 0.3, 0.6, 0.9 (a quarter second apart)
+            bar.progress(1, 100)
+        bar.finish(2.0, 500.0)  # at 1.1, shown whatever the time; then at 1.2 on leaving
+    [handle] = handles
+    texts = [state["text/plain"] for state in handle.states]
+    assert [t.split("episodes")[0].split()[-1] for t in texts] == ["0/10", "3/10", "6/10", "9/10", "10/10", "10/10"]
+    # This process's steps over the clock's seconds while it runs (900 / 2.0), then the finished run's figures.
+    assert "450 agent-steps/s" in texts[3] and "500 agent-steps/s" in texts[-1]
+    assert all(state["text/html"].startswith("<pre") for state in handle.states)
