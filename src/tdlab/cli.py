@@ -16,7 +16,6 @@ nothing written.
 
 from __future__ import annotations
 
-import math
 import sys
 from contextlib import ExitStack
 from pathlib import Path
@@ -25,7 +24,6 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from tdlab.errors import RunFailed, UserError
@@ -91,41 +89,19 @@ def presets() -> None:
         out.print(f"{name.ljust(column)}{text}", markup=False, highlight=False, soft_wrap=True)
 
 
-def _format(mean: float, low: float | None = None, high: float | None = None) -> str:
-    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
-        return "—"
-    if low is None:
-        return f"{mean:.2f}"
-    return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
-
-
 def print_summary(summary) -> None:
-    """The end-of-run table: final return with 95% CI, IQM, test return, divergences."""
+    """The end-of-run table (:func:`tdlab.results.final_table.final_table`): final return with 95% CI, IQM, test return, divergences."""
+    from tdlab.results.final_table import final_table
+
+    headers, rows = final_table(summary)
     table = Table(title="final performance per configuration (over seeds)", header_style="bold")
-    table.add_column("configuration", overflow="fold", min_width=24)
-    table.add_column("seeds", justify="right")
-    table.add_column("return, last 10% (mean [95% CI])", justify="right")
-    table.add_column("IQM", justify="right")
-    has_test = "test_return_mean" in summary.columns
-    if has_test:
-        table.add_column("greedy test return", justify="right")
-    has_success = "train_success_rate" in summary.columns
-    if has_success:
-        table.add_column("success train / test", justify="right")
-    table.add_column("diverged", justify="right")
-    for _, row in summary.iterrows():
-        cells = [escape(printable(row["label"])), str(row["seeds"]),  # user text: no markup, no control codes
-                 _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
-                 _format(row["final_return_iqm"])]
-        if has_test:
-            cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
-        if has_success:
-            test_rate = row.get("test_success_rate_mean", float("nan"))
-            train_rate = row["train_success_rate"]
-            cells.append(("—" if math.isnan(train_rate) else f"{train_rate:.1%}") + " / "
-                         + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
-        cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
-        table.add_row(*cells)
+    table.add_column(headers[0], overflow="fold", min_width=24)
+    for header in headers[1:]:
+        table.add_column(header, justify="right")
+    for cells in rows:
+        label, *numbers, diverged = cells
+        table.add_row(escape(printable(label)), *numbers,  # user text: no markup, no control codes
+                      f"[red]{diverged}[/]" if diverged != "0" else "0")
     # Piped (CI logs, `| tee`): no terminal width to fit, so keep every column whole.
     if out.is_terminal:
         out.print(table)
@@ -206,11 +182,9 @@ def run(
                   f"{', on Ray' if options.kind == 'ray' else ''})"
                   + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
     from tdlab.executors.clock import SimulationClock
+    from tdlab.progress_bar import RunProgress
 
     clock = SimulationClock()  # run.json's simulation seconds: the bar shows the same clock's reading
-    steps = [0]
-    columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("episodes"), TextColumn("{task.fields[seconds]}"), TextColumn("{task.fields[rate]}")]
     from tdlab.api import write_run_folder
     from tdlab.errors import FiguresFailed, WorkKept
     from tdlab.stopping import Terminated, sigterm_interrupts
@@ -220,28 +194,11 @@ def run(
     signals = ExitStack()
     signals.enter_context(sigterm_interrupts())  # SIGTERM unwinds like Ctrl-C until the folder is written
     try:
-        with Progress(*columns, console=console, transient=False) as bar:
-            task = bar.add_task("training", total=prepared.total_episodes, seconds="", rate="")
-
-            def show_figures(seconds: float, rate: float, advance: int = 0) -> None:
-                """The bar's figures, as the summary line words them: this run's steps over simulation seconds."""
-                bar.update(task, advance=advance, seconds=f"{seconds:.1f} s of simulation",
-                           rate=f"{rate:,.0f} agent-steps/s")
-
-            def progress(done: int, new_steps: int) -> None:
-                # Steps this process simulates (a resume's restored episodes come with none), over
-                # the clock that leaves out compiling (and Ray's start-up): run.json's two figures.
-                steps[0] += new_steps
-                seconds = clock.seconds()
-                show_figures(seconds, steps[0] / seconds if seconds > 0 else 0.0, advance=done)
-
-            def status(text: str) -> None:
-                bar.update(task, description=f"training ({text})")
-
-            results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status,
+        with RunProgress(prepared.total_episodes, clock, console, jupyter=False) as bar:
+            results = execute(prepared, bar.progress, executor=options, out=target, resume=resume, status=bar.status,
                               clock=clock)
             # The bar's last word is the summary's figures (the same steps over the same seconds, from run.json).
-            show_figures(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
+            bar.finish(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
         phase[0] = "writing"
         with console.status("writing the run folder") as writing:
             def drawing() -> None:  # the data files are in place
