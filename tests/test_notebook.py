@@ -24,9 +24,9 @@ import tdlab
 from conftest import tiny_linear_study
 from report_runs import hostile_study
 from tdlab.agent import load_agent
-from tdlab.results import results_summary
+from tdlab.notebook import results_view as results_summary
 from tdlab.results.final_table import final_table
-from tdlab.results.notebook import html_summary, png_of
+from tdlab.notebook.html import html_summary, png_of
 from tdlab.results.results import Results
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -203,7 +203,7 @@ def test_the_results_reload_and_show_as_html_with_names_escaped(tuned):
     assert loaded.best_params == json.loads((out / files.TUNE_FILE).read_text())["best"]["params"]
     assert len(loaded.trials) == 7 and loaded.best_config["name"] == "tune-cliff"
     html = loaded._repr_html_()
-    assert "tune-cliff" in html and "<table" in html
+    assert "tune-cliff" in html and "<table" in html and "data:image/png;base64," in html
     loaded.run["study"] = "<script>x</script>"
     assert "<script>" not in loaded._repr_html_()
 

@@ -25,6 +25,25 @@ from tdlab.tune import tune  # noqa: E402  (the same for ``tdlab.tune``: Optuna 
 
 __all__ = ["run", "tune", "presets", "report", "Results", "UserError", "__version__"]
 
+
+
+def _results_html(results) -> str:
+    from tdlab.notebook.results_view import show_html
+
+    return show_html(results)
+
+
+def _results_text(results) -> str:
+    from tdlab.notebook.results_view import results_text
+
+    return results_text(results)
+
+
+# Results show a summary drawn by the layers above them (tdlab.notebook, tdlab.plots): wired here, lazily.
+from tdlab.results import display as _display  # noqa: E402
+
+_display.install(_results_html, _results_text)
+
 #: The public names that load heavy modules, and where each lives.
 _LAZY = {
     "run": ("tdlab.api", "run"),

@@ -189,22 +189,20 @@ class Results:
 
     # ---------------------------------------------------------------- display (Jupyter)
     def _repr_html_(self) -> str:
-        """The HTML summary Jupyter shows for a cell ending in these results (:mod:`tdlab.results.results_summary`).
+        """The HTML summary Jupyter shows for a cell ending in these results (:mod:`tdlab.notebook.results_view`).
 
         The run's title, its size and seconds, the final table and the learning
         curves.  The figure is drawn the first time the summary is shown and
         kept on the object, so showing it again costs nothing.
         """
-        from tdlab.results.results_summary import learning_curves_png, results_html
+        from tdlab.results import display
 
-        if getattr(self, "_notebook_figure", None) is None:
-            self._notebook_figure = learning_curves_png(self)
-        return results_html(self, self._notebook_figure)
+        return display.html(self)
 
     def __repr__(self) -> str:
-        from tdlab.results.results_summary import results_text
+        from tdlab.results import display
 
-        return results_text(self)
+        return display.text(self)
 
     @classmethod
     def load(cls, directory: str | Path, episodes: str = "auto") -> "Results":

@@ -204,13 +204,27 @@ class TuneResults:
         return cls(trials=trials, run=run, folder=folder, best_config=best)
 
     def _repr_html_(self) -> str:
-        from html import escape
+        """What Jupyter shows: the tuning in a few facts, its ten best trials and the optimisation history."""
+        from tdlab.notebook.html import html_summary, png_of
+        from tdlab.tune.figures import plot_history
 
-        best = self.run.get("best")
-        head = (f"<h3>{escape(str(self.run.get('study')))} — tuned: {self.run.get('finished_trials')} trials, "
-                f"{escape(str(self.run.get('objective')))} ({escape(str(self.run.get('direction')))})</h3>")
+        run = self.run
+        best = run.get("best")
+        facts = [("objective", f"{run.get('objective')} ({run.get('direction')})"),
+                 ("trials", f"{run.get('finished_trials')} finished, {run.get('batch')} per batch, "
+                            f"{run.get('seeds')} seeds each, sampler {run.get('sampler')} (seed {run.get('seed')})"),
+                 ("simulation", f"{int(run.get('agent_steps', 0)):,} agent-steps in "
+                                f"{float(run.get('simulation_seconds', 0.0)):.1f} s")]
         if best:
-            params = ", ".join(f"{escape(str(k))} = {escape(repr(v))}" for k, v in best["params"].items())
-            head += f"<p>best: trial {best['number']}, {best['value']:.6g} with {params}</p>"
-        order = self.trials.sort_values("value", ascending=self.run.get("direction") == "minimize")
-        return head + order.head(10).to_html(index=False, escape=True, na_rep="—")
+            values = ", ".join(f"{k} = {v!r}" for k, v in best["params"].items())
+            facts.insert(0, ("best", f"trial {best['number']}: {best['value']:.6g} with {values}"))
+        order = self.trials.sort_values("value", ascending=run.get("direction") == "minimize", na_position="last")
+        shown = [c for c in order.columns if c in ("number", "state", "value") or c.startswith("params.")]
+        if getattr(self, "_history", None) is None:
+            self._history = png_of(lambda path: plot_history(
+                self.trials, path, title=f"{run.get('study')} (tuned)", objective=str(run.get("objective")),
+                direction=str(run.get("direction")), seeds=int(run.get("seeds") or 0)))
+        png, why = self._history
+        return html_summary(f"{run.get('study')} — tuned", facts, order[shown].head(10), png, no_figure=why,
+                            figure_alt="optimisation history", table_caption="the ten best trials (trials.csv has "
+                                                                               "every trial and column)")

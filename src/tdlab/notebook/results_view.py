@@ -13,7 +13,7 @@ import pandas as pd
 
 from tdlab.plots.titles import changes, run_title
 from tdlab.results.final_table import final_table
-from tdlab.results.notebook import html_summary, png_of
+from tdlab.notebook.html import html_summary, png_of
 
 #: The alternative text of the embedded figure.
 FIGURE_ALT = "learning curves: return per training episode, mean over seeds with a 95% band"
@@ -113,3 +113,10 @@ def results_text(results) -> str:
     n_configurations = len(results.summary) or run.get("configurations") or 0
     return (f"<tdlab Results {run_title(config, run)!r}: {n_configurations} configurations, "
             f"{len(results.agents)} agents, {int(run.get('agent_steps', 0)):,} agent-steps>")
+
+
+def show_html(results) -> str:
+    """``Results._repr_html_``: the summary, its figure drawn the first time and kept on the object."""
+    if getattr(results, "_notebook_figure", None) is None:
+        results._notebook_figure = learning_curves_png(results)
+    return results_html(results, results._notebook_figure)
