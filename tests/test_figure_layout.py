@@ -69,9 +69,9 @@ def test_panel_ticks_are_maxnlocators_inside_the_range(limits):
     from matplotlib.ticker import MaxNLocator
 
     from tdlab.plots.layout import PANEL_TICKS, inside_locator
-    from tdlab.plots.style import plt
+    from tdlab.plots.style import subplots
 
-    fig, ax = plt.subplots()
+    fig, ax = subplots()
     ax.set_xlim(*limits)
     ax.xaxis.set_major_locator(inside_locator())
     everything = MaxNLocator(nbins=PANEL_TICKS, steps=[1, 2, 2.5, 5, 10]).tick_values(*limits)
@@ -82,7 +82,6 @@ def test_panel_ticks_are_maxnlocators_inside_the_range(limits):
     fig.canvas.draw()
     drawn = [tick.get_loc() for tick in ax.xaxis.get_major_ticks() if tick.get_visible()]
     assert drawn == ax.get_xticks().tolist()
-    plt.close(fig)
 
 
 def test_windows_are_steps_across_their_span():
@@ -161,3 +160,27 @@ def test_window_figure_title_and_legend_clear_of_the_panels_and_axis_to_the_last
         mean = ax.get_lines()[0]
         assert mean.get_xdata().max() == 5  # five episodes in windows of 2: the last window ends at 5
         assert ax.get_xlim()[1] >= 5
+
+
+def test_drawing_the_figures_leaves_pyplot_to_the_user(tmp_path):
+    """tdlab's figures are its own: pyplot's backend (Jupyter's inline one) and its open figures stay the user's."""
+    import subprocess
+    import sys
+
+    script = (
+        "import matplotlib, matplotlib.pyplot as plt, tdlab\n"
+        "from tdlab.plots import plot_results\n"
+        "mine = plt.figure()\n"
+        "before = matplotlib.get_backend()\n"
+        f"results = tdlab.run({tiny_linear_study(episodes=4, seeds=1)!r}, plots=False)\n"
+        f"figures = plot_results(results, {str(tmp_path)!r})\n"
+        "assert figures, 'no figure drawn'\n"
+        "assert matplotlib.get_backend() == before, (before, matplotlib.get_backend())\n"
+        "assert plt.get_fignums() == [mine.number], plt.get_fignums()\n"
+        "print('ok', before)\n"
+    )
+    # The backend a user chose (here the template backend, which any matplotlib has) stays chosen.
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            env={**__import__("os").environ, "MPLBACKEND": "template"})
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "ok template" in result.stdout

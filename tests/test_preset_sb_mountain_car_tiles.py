@@ -9,7 +9,7 @@ from tdlab.engine.agents import observation_bounds
 from tdlab.experiment.study import expand, read_study
 from tdlab.plots.cost_to_go import cost_to_go, snapshot_surfaces
 from tdlab.plots.steps_per_episode import draw_steps_per_episode, steps_curves
-from tdlab.plots.style import plt
+from tdlab.plots.style import subplots
 
 SMALL = {"seeds": 2, "episodes": 6, "snapshots": [1, "end"], "env.max_episode_steps": 3000}
 
@@ -72,10 +72,9 @@ def test_steps_are_drawn_on_a_log_axis_from_the_episodes_table(small):
         members = results.agents.loc[results.agents["config"] == item["config"], "agent"]
         assert np.allclose(item["mean"], lengths.loc[members].to_numpy().mean(axis=0))
         assert list(item["x"]) == list(range(1, 7))
-    fig, ax = plt.subplots()
+    fig, ax = subplots()
     draw_steps_per_episode(ax, curves, cap=3000)
     assert ax.get_yscale() == "log"
-    plt.close(fig)
     first = steps_curves(results.episodes, results.agents, first=2)
     assert all(list(item["x"]) == [1, 2] for item in first)
 

@@ -39,10 +39,17 @@ def _results_text(results) -> str:
     return results_text(results)
 
 
-# Results show a summary drawn by the layers above them (tdlab.notebook, tdlab.plots): wired here, lazily.
+def _draw_figures(results, folder):
+    from tdlab.plots import plot_results
+
+    return plot_results(results, folder)
+
+
+# Results draw figures and show a summary with the layers above them (tdlab.plots, tdlab.notebook): wired
+# here, lazily (nothing heavy loads until a figure or a summary is asked for).
 from tdlab.results import display as _display  # noqa: E402
 
-_display.install(_results_html, _results_text)
+_display.install(_results_html, _results_text, _draw_figures)
 
 #: The public names that load heavy modules, and where each lives.
 _LAZY = {

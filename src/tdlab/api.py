@@ -3,8 +3,7 @@
 >>> import tdlab
 >>> results = tdlab.run("lab7-linear-cartpole", seeds=3, episodes=200)
 >>> results.summary            # one row per configuration
->>> from tdlab.plots import plot_results
->>> results.save("runs/lab7", plots=plot_results)  # config.yaml, episodes.parquet, summary.csv, plots/
+>>> results.save("runs/lab7")  # config.yaml, episodes.parquet, summary.csv, plots/
 
 >>> tdlab.run("lab7-linear-cartpole", executor="ray", address="auto", out="runs/lab7", resume=True)
 

@@ -95,9 +95,9 @@ def panel_grid(rows: int, cols: int, *, panel: tuple[float, float], title: str, 
     sibling for each artist added, quadratic in the panels); call
     :func:`share_limits` once everything is drawn.  Set panel titles with
     :func:`title`, which places them without measuring the axes.
-    ``subplot_kw`` goes to :func:`matplotlib.pyplot.subplots` (e.g. ``{"projection": "3d"}``).
+    ``subplot_kw`` goes to :meth:`matplotlib.figure.Figure.subplots` (e.g. ``{"projection": "3d"}``).
     """
-    import matplotlib.pyplot as plt
+    from tdlab.plots.style import subplots
 
     width, height = panel
     titled = bool(panel_titles) and any(panel_titles)
@@ -111,7 +111,7 @@ def panel_grid(rows: int, cols: int, *, panel: tuple[float, float], title: str, 
     caption_height = len(caption_lines) * line_height(CAPTION_SIZE) + (0.1 if caption_lines else 0.0)
     gap_y = margins.gap_y + title_band
     fig_height = top + rows * height + (rows - 1) * gap_y + margins.bottom + caption_height + PAD
-    fig, axes = plt.subplots(rows, cols, squeeze=False, figsize=(fig_width, fig_height), subplot_kw=subplot_kw,
+    fig, axes = subplots(rows, cols, squeeze=False, figsize=(fig_width, fig_height), subplot_kw=subplot_kw,
                              gridspec_kw=dict(left=margins.left / fig_width, right=1 - margins.right / fig_width,
                                               top=1 - top / fig_height,
                                               bottom=(margins.bottom + caption_height + PAD) / fig_height,

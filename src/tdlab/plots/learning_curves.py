@@ -16,7 +16,7 @@ import pandas as pd
 from tdlab.results.bootstrap import band
 from tdlab.plots.layout import Margins, grid_lines, panel_grid, share_limits, text_width
 from tdlab.plots.layout import title as panel_title
-from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, drawable, facet_keys, plt, save, short
+from tdlab.plots.style import BAND, MAX_DRAWABLE, NoData, colormap, drawable, facet_keys, save, short
 
 MAX_POINTS = 300  # the band is computed at most at this many episodes
 
@@ -67,7 +67,7 @@ def plot_learning_curves(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pat
     has_eval = len(evals) > 0 and "trained_episodes" in episodes.columns
     configs = agents.drop_duplicates("config")
     hue_values = list(dict.fromkeys(tuple(r) for r in configs[hue_keys].itertuples(index=False))) if hue_keys else [()]
-    colours = plt.get_cmap("viridis" if len(hue_values) > 6 else "tab10")
+    colours = colormap("viridis" if len(hue_values) > 6 else "tab10")
     y_range = hints.get("y_range")
     n_seeds = agents.groupby("config").size().max()
     window = smoothing_window(int(healthy_train["episode"].max()) + 1)

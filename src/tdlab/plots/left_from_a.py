@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tdlab.plots.style import BAND, NoData, caption, plt, save
+from tdlab.plots.style import BAND, NoData, caption, colormap, save, subplots
 from tdlab.results.stats import CONFIDENCE
 
 COLUMN = "left_from_a"
@@ -77,8 +77,8 @@ def plot_left_from_a(episodes: pd.DataFrame, agents: pd.DataFrame, configuration
                      title: str = "") -> Path:
     """% left actions from A per training episode, one line per configuration, with the ε-greedy optimum."""
     table = left_share(episodes, agents)
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
-    colours = plt.get_cmap("tab10")
+    fig, ax = subplots(figsize=(7.0, 4.2))
+    colours = colormap("tab10")
     labels = agents.drop_duplicates("config").set_index("config")["label"]
     for n, (config, line) in enumerate(table.groupby("config", sort=True)):
         x = line["episode"].to_numpy() + 1

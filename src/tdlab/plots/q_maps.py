@@ -17,7 +17,9 @@ from matplotlib.colors import ListedColormap
 from tdlab.envs.labels import action_names, observation_labels
 from tdlab.plots.layout import Margins, panel_grid, share_limits
 from tdlab.plots.layout import title as panel_title
-from tdlab.plots.style import MAX_DRAWABLE, drawable, plt, save
+from matplotlib.patches import Rectangle
+
+from tdlab.plots.style import MAX_DRAWABLE, drawable, save
 from tdlab.plots.titles import suffix
 from tdlab.plots.value_heatmaps import slug
 
@@ -104,7 +106,7 @@ def plot_q_maps(results, configurations, folder: Path, skipped: dict[str, str] |
             ax.pcolormesh(x_edges, y_edges, greedy.T, cmap=policy_cmap, vmin=-0.5, vmax=n_actions - 0.5,
                           shading="flat")
             panel_title(ax, f"{row_title}: greedy action", 8)
-            handles = [plt.Rectangle((0, 0), 1, 1, color=POLICY_COLOURS[a]) for a in range(n_actions)]
+            handles = [Rectangle((0, 0), 1, 1, color=POLICY_COLOURS[a]) for a in range(n_actions)]
             ax.legend(handles, names, fontsize=6, loc="upper left")
         for ax in axes[-1]:
             ax.set_xlabel(labels[0])

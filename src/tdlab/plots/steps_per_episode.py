@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.results.bootstrap import band
-from tdlab.plots.style import BAND, caption, plt, save
+from tdlab.plots.style import BAND, caption, colormap, save, subplots
 
 
 def steps_curves(episodes: pd.DataFrame, agents: pd.DataFrame, first: int | None = None) -> list[dict]:
@@ -50,7 +50,7 @@ def steps_curves(episodes: pd.DataFrame, agents: pd.DataFrame, first: int | None
 
 def draw_steps_per_episode(ax, curves: list[dict], cap: int | None = None) -> None:
     """The curves on ``ax``: log y axis, band per configuration, the step cap dotted."""
-    colours = plt.get_cmap("tab10")
+    colours = colormap("tab10")
     for n, item in enumerate(curves):
         name = item["label"]
         if item["diverged"]:
@@ -73,7 +73,7 @@ def plot_steps_per_episode(episodes: pd.DataFrame, agents: pd.DataFrame, path: P
                            cap: int | None = None, first: int | None = None) -> Path:
     """Mean steps per training episode over the seeds of each configuration (diverged seeds left out)."""
     curves = steps_curves(episodes, agents, first)
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    fig, ax = subplots(figsize=(7.0, 4.2))
     shown = [item for item in curves if "mean" in item]
     longest = max((float(np.max(item["mean"])) for item in shown), default=0.0)
     draw_steps_per_episode(ax, curves, cap if cap is not None and cap < 10 * max(longest, 1.0) else None)

@@ -1,19 +1,38 @@
-"""Shared figure helpers: the non-interactive backend, facet layout, saving."""
+"""Shared figure helpers: figures of their own (no pyplot), facet layout, saving.
+
+tdlab's figures are files.  They are made as :class:`matplotlib.figure.Figure`
+objects drawn by the Agg canvas, never through pyplot: pyplot's global state
+(its backend, its list of open figures) is the user's — in Jupyter the inline
+backend stays theirs, and their own ``plt.show()`` still shows their figures
+after tdlab drew its own — and a figure tdlab makes never opens a window.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg")  # figures are files; never open a window from a run
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 # Titles and legends show user text (study names, case labels, values): a "$" there is a dollar,
 # never the start of mathtext, whose parse errors would otherwise stop a figure.
 matplotlib.rcParams["text.parse_math"] = False
 
 DPI = 120
+
+
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
+    """``(fig, axes)`` as :func:`matplotlib.pyplot.subplots` makes them, but a figure of tdlab's own (see above)."""
+    figure_keys = {key: kwargs.pop(key) for key in ("layout", "constrained_layout", "tight_layout") if key in kwargs}
+    fig = Figure(figsize=figsize, **figure_keys)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
+def colormap(name: str):
+    """matplotlib's colour map ``name``."""
+    return matplotlib.colormaps[name]
 
 
 #: What every band of tdlab's figures is: said in each figure's caption.
@@ -50,7 +69,6 @@ def save(fig, path: Path) -> Path:
         fig.savefig(path, dpi=DPI, pil_kwargs=png)
     else:
         fig.savefig(path, dpi=DPI, bbox_inches=_place_caption(fig), pil_kwargs=png)
-    plt.close(fig)
     return path
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.results.bootstrap import band
-from tdlab.plots.style import BAND, NoData, caption, plt, save
+from tdlab.plots.style import BAND, NoData, caption, colormap, save, subplots
 
 MAX_POINTS = 300
 
@@ -32,8 +32,8 @@ def plot_cumulative_successes(episodes: pd.DataFrame, agents: pd.DataFrame, path
     if train.empty:
         raise NoData("every agent diverged, so no seed has a count of arrivals over its training")
     configs = agents.drop_duplicates("config")
-    fig, ax = plt.subplots(figsize=(8, 4.8))
-    colours = plt.get_cmap("viridis" if len(configs) > 10 else "tab10")
+    fig, ax = subplots(figsize=(8, 4.8))
+    colours = colormap("viridis" if len(configs) > 10 else "tab10")
     for i, (_, config) in enumerate(configs.iterrows()):
         mine = train[train["config"] == config["config"]]
         colour = colours(i / max(1, len(configs) - 1)) if len(configs) > 10 else colours(i % 10)
@@ -65,7 +65,7 @@ def plot_test_success(summary: pd.DataFrame, path: Path, title: str = "") -> Pat
         raise NoData("no configuration has test episodes: every seed diverged before the test phase")
     labels = summary["label"].astype(str).tolist()
     err = np.vstack([rate - summary["test_success_rate_ci_low"], summary["test_success_rate_ci_high"] - rate])
-    fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(labels) + 2), 4.0))
+    fig, ax = subplots(figsize=(max(5.0, 0.9 * len(labels) + 2), 4.0))
     x = np.arange(len(labels))
     ax.bar(x, np.nan_to_num(rate), color="tab:green", alpha=0.8)
     ax.errorbar(x, rate, yerr=np.nan_to_num(err), fmt="none", ecolor="black", capsize=3, lw=1)

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from tdlab.results.bootstrap import band
-from tdlab.plots.style import BAND, NoData, caption, drawable, plt, save, short
+from tdlab.plots.style import BAND, NoData, caption, colormap, drawable, save, short, subplots
 
 #: The episode ranges the figure can summarise: hint name → (words, line style, marker).
 RANGES = {"first": ("first", "-", "o"), "last": ("last", "--", "s")}
@@ -92,8 +92,8 @@ def plot_sweep(episodes: pd.DataFrame, agents: pd.DataFrame, path: Path, hints: 
     positions, ticks = _positions(all_x)
     where = dict(zip(all_x, positions))
     hue_values = list(dict.fromkeys(agents[hue_key])) if hue_key else [None]
-    colours = plt.get_cmap("tab10")
-    fig, ax = plt.subplots(figsize=(7.0, 4.4))
+    colours = colormap("tab10")
+    fig, ax = subplots(figsize=(7.0, 4.4))
     n_seeds = int(agents.groupby("config").size().max())
     y_range = hints.get("y_range")
     outside: list[str] = []

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tdlab.envs.labels import observation_labels
-from tdlab.plots.style import MAX_DRAWABLE, caption, drawable, plt, save
+from tdlab.plots.style import MAX_DRAWABLE, caption, drawable, save, subplots
 from tdlab.plots.titles import suffix
 
 
@@ -69,7 +69,7 @@ def plot_value_heatmaps(results, configurations, folder: Path, hints: dict | Non
             vmin, vmax = vmin - 0.5, vmax + 0.5
         x_edges = np.linspace(low[keep[0]], high[keep[0]], bins[keep[0]] + 1)
         y_edges = np.linspace(low[keep[1]], high[keep[1]], bins[keep[1]] + 1)
-        fig, axes = plt.subplots(1, len(moments), figsize=(3.3 * len(moments) + 1.2, 3.2), squeeze=False,
+        fig, axes = subplots(1, len(moments), figsize=(3.3 * len(moments) + 1.2, 3.2), squeeze=False,
                                  sharey=True, constrained_layout=True)
         mesh = None
         for ax, moment, V in zip(axes[0], moments, maps):

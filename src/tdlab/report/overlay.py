@@ -13,7 +13,7 @@ from __future__ import annotations
 import io
 
 from tdlab.plots.learning_curves import curve, smoothing_window
-from tdlab.plots.style import DPI, plt
+from tdlab.plots.style import DPI, colormap, subplots
 from tdlab.report.compare import Choice
 
 LINE_STYLES = ("-", "--", "-.", ":")
@@ -26,8 +26,8 @@ def _plain(text: str) -> str:
 
 def draw_overlay(choices: list[Choice], several_runs: bool) -> tuple[bytes, str, str]:
     """(PNG bytes, caption, alt text) of the overlaid learning curves of ``choices``."""
-    fig, ax = plt.subplots(figsize=(8.0, 4.6))
-    colours = plt.get_cmap("tab10")
+    fig, ax = subplots(figsize=(8.0, 4.6))
+    colours = colormap("tab10")
     run_keys = list(dict.fromkeys(c.run.key for c in choices))
     windows, seeds, left_out, drawn = set(), set(), [], []
     for i, choice in enumerate(choices):
@@ -63,7 +63,6 @@ def draw_overlay(choices: list[Choice], several_runs: bool) -> tuple[bytes, str,
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
     smoothing = " or ".join(str(w) for w in sorted(windows)) or "—"
     caption = ("Return per training episode (ε-greedy behaviour policy while it learns) of the chosen "
                "configurations: each seed's curve smoothed by a rolling mean over "

@@ -14,7 +14,7 @@ import yaml
 from tdlab.errors import UserError
 from tdlab.excerpt import shorten
 from tdlab.reading import STUDY_LIMITS, read_yaml
-from tdlab.results import rundir
+from tdlab.results import display, rundir
 from tdlab.results.episodes_file import EpisodesFile
 
 #: A figure drawer: ``draw(results, plots_folder)`` (:func:`tdlab.plots.plot_results`).
@@ -110,16 +110,17 @@ class Results:
         return picked
 
     # ---------------------------------------------------------------- files
-    def save(self, directory: str | Path, force: bool = False, plots: Drawer | None = None, *,
+    def save(self, directory: str | Path, force: bool = False, plots: bool | Drawer | None = True, *,
              before_figures=None) -> Path:
-        """Write the run folder (its data atomically), then, if given a figure drawer ``plots``, its figures.
+        """Write the run folder (its data atomically), then its figures.
 
-        ``plots`` is the function that draws the figures, called as
-        ``plots(results, folder / "plots")`` — :func:`tdlab.plots.plot_results`
-        draws every figure of a run; ``None`` (or ``False``) writes the data
-        alone.  The caller hands it over because the results sit below the
-        figures in tdlab's layers (``docs/design.md``): the data layer draws
-        nothing of its own.
+        ``plots``: ``True`` (the default) draws every figure of the run
+        (:func:`tdlab.plots.plot_results`); a function draws with it, called as
+        ``plots(results, folder / "plots")``; ``False`` or ``None`` writes the
+        data alone.  The results sit below the figures in tdlab's layers
+        (``docs/design.md``), so the default drawer is the one tdlab's package
+        installs in :mod:`tdlab.results.display`; this layer draws nothing of
+        its own.
 
         The data files are staged and renamed into place first; the figures
         are drawn afterwards, from the folder's own files (as ``tdlab plot``
@@ -159,7 +160,7 @@ class Results:
             if plots:
                 if before_figures is not None:
                     before_figures()
-                self.draw_figures(folder, plots)
+                self.draw_figures(folder, display.figure_drawer() if plots is True else plots)
         finally:
             # A small table is read at once (as Results.load does), so these results stay whole
             # if the folder is moved; a large one when asked for.
@@ -195,13 +196,9 @@ class Results:
         curves.  The figure is drawn the first time the summary is shown and
         kept on the object, so showing it again costs nothing.
         """
-        from tdlab.results import display
-
         return display.html(self)
 
     def __repr__(self) -> str:
-        from tdlab.results import display
-
         return display.text(self)
 
     @classmethod
