@@ -265,3 +265,39 @@ def test_math_of_grid_points_matches_the_step():
     assert p.grid() == [0.0, 0.1, 0.2, 0.3] and all(math.isfinite(v) for v in p.grid())
     (q,) = parse_search({"a.b": {"low": 2, "high": 10, "step": 4, "int": True}})
     assert q.grid() == [2, 6, 10]
+
+
+def test_tdlab_report_of_a_tuning_folder_shows_trials_figures_and_the_best(tuned, tmp_path):
+    from html.parser import HTMLParser
+
+    _, out, _ = tuned
+    page = tmp_path / "tuned.html"
+    result = runner.invoke(app, ["report", str(out), "--out", str(page)])
+    assert result.exit_code == 0, result.output
+    html = page.read_text()
+
+    class Parser(HTMLParser):
+        images, rows, text = [], 0, []
+
+        def handle_starttag(self, tag, attrs):
+            attrs = dict(attrs)
+            if tag == "img":
+                self.images.append(attrs["src"])
+            if tag == "tr":
+                Parser.rows += 1
+
+        def handle_data(self, data):
+            self.text.append(data)
+
+    parser = Parser()
+    parser.feed(html)
+    assert len(parser.images) == 3 and all(src.startswith("data:image/png;base64,") for src in parser.images)
+    assert parser.rows == 7 + 2  # every trial, under a two-row header (the parameters' group)
+    text = " ".join(" ".join(parser.text).split())
+    run = json.loads((out / files.TUNE_FILE).read_text())
+    assert f"Best: trial {run['best']['number']}" in text and "Optimisation history" in text
+    assert (out / files.BEST_FILE).read_text().splitlines()[2] in text  # best.yaml is shown
+    assert "default-src &#39;none&#39;" in html  # the run report's policy (escaped in its attribute): nothing loads
+    # A tuning folder's report is a page of its own.
+    mixed = runner.invoke(app, ["report", str(out), str(out), "--out", str(tmp_path / "x.html")])
+    assert mixed.exit_code == 2 and not (tmp_path / "x.html").exists()

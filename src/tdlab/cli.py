@@ -527,7 +527,8 @@ def emulate_robot(
 
 @app.command()
 def report(
-    runs: List[Path] = typer.Argument(..., metavar="RUN", help="One or more run folders written by `tdlab run`."),
+    runs: List[Path] = typer.Argument(..., metavar="RUN", help="One or more run folders written by `tdlab run`, "
+                                      "or one tuning folder written by `tdlab tune`."),
     out_file: Path = typer.Option(..., "--out", "-o", help="HTML file to write (one self-contained page)."),
     curves: List[str] = typer.Option([], "--curve", help="A configuration whose learning curve is overlaid: LABEL, "
                                      "RUN:LABEL or #N; repeatable (default with several runs: the best of each)."),
@@ -542,9 +543,19 @@ def report(
     needs no network, reads on a phone and prints to PDF.
     """
     from tdlab.report import report as write_report
+    from tdlab.tune.folder import is_tune_folder
 
     try:
-        written = write_report(runs, out_file, force=force, curves=curves, title=title)
+        tunings = [r for r in runs if is_tune_folder(r)]
+        if tunings and (len(runs) > 1 or curves):
+            raise UserError(f"RUN {tunings[0]}: a tuning folder's report is a page of its own: give it alone, "
+                            "without --curve")
+        if tunings:
+            from tdlab.tune.report import write_tune_report
+
+            written = write_tune_report(runs[0], out_file, force=force, title=title)
+        else:
+            written = write_report(runs, out_file, force=force, curves=curves, title=title)
     except UserError as exc:
         _fail(str(exc))
         return

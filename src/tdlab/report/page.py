@@ -22,7 +22,8 @@ from markupsafe import Markup
 from tdlab import out_files
 
 
-def _asset(name: str) -> str:
+def asset(name: str) -> str:
+    """A file of the report's templates folder (its style sheet, its script)."""
     return resources.files("tdlab.report").joinpath("templates", name).read_text(encoding="utf-8")
 
 
@@ -48,7 +49,7 @@ def environment() -> jinja2.Environment:
 
 def render(context: dict) -> str:
     """The page's HTML from ``context`` (see :func:`tdlab.report.report` for what it holds)."""
-    style, script = _asset("report.css"), _asset("report.js")
+    style, script = asset("report.css"), asset("report.js")
     template = environment().get_template("report.html.j2")
     return template.render(**context, style=Markup(style), script=Markup(script),
                            csp=content_security_policy(style, script))
