@@ -394,6 +394,7 @@ def render(
 
             video.video_format(out_file)
             check_out_file(out_file, tuple(video.FORMATS), "a video", force)
+            video.require_encoder(out_file)  # an .mp4 without the render extra: said before the agent loads
         if fps is not None:
             video.check_fps(fps, out_file)
         trained = load_agent(directory, agent)

@@ -20,7 +20,10 @@ one-frame-per-step count whenever the car sits still.
 
 The file's format follows its extension (:data:`FORMATS`): ``.gif`` is written
 by Pillow (one palette per frame, loop forever), ``.mp4`` by imageio-ffmpeg
-(H.264, yuv420p; odd widths or heights are padded by one white pixel).  Frames
+(H.264, yuv420p; odd widths or heights are padded by one white pixel).  Drawing
+the frames needs pygame and ``.mp4`` needs imageio-ffmpeg, the ``render``
+extra: without them :class:`tdlab.extras.MissingExtra` says so in one line
+(``pip install 'tdlab[render]'``) and no file is left behind.  Frames
 are streamed into a temporary file next to the target, which is renamed onto
 the target only when the video is complete, so an error or Ctrl-C never leaves
 a half-written file behind.
@@ -28,6 +31,7 @@ a half-written file behind.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -39,6 +43,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from tdlab.errors import UserError
+from tdlab.extras import DRAWING, MP4, MissingExtra, import_optional
 
 #: Supported extensions → format name.
 FORMATS = {".gif": "GIF", ".mp4": "MP4"}
@@ -68,6 +73,25 @@ def check_fps(fps: float, path: str | Path | None = None) -> float:
     return float(fps)
 
 
+def require_encoder(path: str | Path) -> None:
+    """:class:`MissingExtra` unless ``path``'s format can be written here (an .mp4 needs imageio-ffmpeg)."""
+    if video_format(path) == "MP4":
+        import_optional("imageio_ffmpeg", "imageio-ffmpeg", "render", MP4)
+
+
+@contextlib.contextmanager
+def render_extra_named():
+    """Gymnasium's own renderers, missing pygame, say ``pip install "gymnasium[classic-control]"``: name tdlab's extra."""
+    import gymnasium as gym
+
+    try:
+        yield
+    except gym.error.DependencyNotInstalled as exc:
+        if "pygame" not in str(exc):
+            raise
+        raise MissingExtra("pygame", "render", DRAWING) from None
+
+
 class VideoWriter:
     """Stream frames into a GIF or MP4; the file appears only when :meth:`close` succeeds.
 
@@ -79,6 +103,7 @@ class VideoWriter:
         self.path = Path(path)
         self.format = video_format(self.path)
         self.fps = check_fps(fps, self.path)
+        require_encoder(self.path)
         self.n_frames = 0
         self._shape: tuple[int, ...] | None = None
         self._gif_frames: list = []
@@ -264,7 +289,8 @@ def record_episodes(agent, n_episodes: int, seed: int = 0, *, on_frame: Callable
             count = [0]
 
             def on_step(env, i=i, record=record, count=count):
-                frame = env.render()
+                with render_extra_named():
+                    frame = env.render()
                 if frame is None:
                     raise UserError(f"env.id {agent.study.env.id}: render() returned no frame in 'rgb_array' mode")
                 if with_caption:
@@ -296,7 +322,8 @@ def show_episodes(agent, n_episodes: int, seed: int = 0, fps: float | None = Non
     episodes = []
     try:
         for i in range(n_episodes):
-            G, T = agent.run_episode(env, seed=seed + i)
+            with render_extra_named():  # human mode draws in reset and step
+                G, T = agent.run_episode(env, seed=seed + i)
             episodes.append(RecordedEpisode(seed=seed + i, episode_return=G, steps=T))
     finally:
         env.close()

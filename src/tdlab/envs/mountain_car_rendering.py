@@ -30,18 +30,13 @@ one, as the tests do).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner on stdout when pygame is imported
-
-import pygame  # noqa: E402
-from pygame import gfxdraw  # noqa: E402
-
-from tdlab.envs import mountain_car as mc  # noqa: E402
-from tdlab.envs import terrain  # noqa: E402
-from tdlab.envs.pygame_window import SurfaceRenderer  # noqa: E402
+from tdlab.envs import mountain_car as mc
+from tdlab.envs import terrain
+from tdlab.envs.pygame_window import SurfaceRenderer, pygame  # pygame, or the render extra's message
+from pygame import gfxdraw  # after pygame_window has checked that pygame is installed
 
 WIDTH, HEIGHT = 600, 400
 CAR_WIDTH, CAR_HEIGHT = 40, 20

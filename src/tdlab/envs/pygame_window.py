@@ -5,6 +5,10 @@ A renderer subclasses :class:`SurfaceRenderer` and implements
 ``(height, width, 3)`` ``uint8`` array (``rgb_array``, no display opened, so it
 works headless) or shows it in a window that pumps its events and ticks at
 ``fps`` (``human``; ``SDL_VIDEODRIVER=dummy`` gives a headless one).
+
+pygame is the ``render`` extra (``pip install 'tdlab[render]'``): importing
+this module without it raises :class:`tdlab.extras.MissingExtra`, one line
+that says so, and every renderer imports pygame through this module.
 """
 
 from __future__ import annotations
@@ -14,8 +18,10 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from tdlab.extras import DRAWING, import_optional
+
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner on stdout when pygame is imported
-import pygame  # noqa: E402
+pygame = import_optional("pygame", "pygame", "render", DRAWING)
 
 RENDER_MODES = ("human", "rgb_array")
 

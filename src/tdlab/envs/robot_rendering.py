@@ -40,18 +40,13 @@ one, as the tests do).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner on stdout when pygame is imported
-
-import pygame  # noqa: E402
-from pygame import gfxdraw  # noqa: E402
-
-from tdlab.envs import robot  # noqa: E402
-from tdlab.envs.arena import Arena  # noqa: E402
-from tdlab.envs.pygame_window import SurfaceRenderer  # noqa: E402
+from tdlab.envs import robot
+from tdlab.envs.arena import Arena
+from tdlab.envs.pygame_window import SurfaceRenderer, pygame  # pygame, or the render extra's message
+from pygame import gfxdraw  # after pygame_window has checked that pygame is installed
 
 BACKGROUND = (245, 245, 240)
 WALL = (45, 45, 55)
