@@ -16,7 +16,8 @@ week-long sweep does not lose its other shards to one bad configuration).  Ctrl-
 has not finished.  Without an address tdlab starts a Ray instance on this
 machine (all its CPUs) and shuts it down at the end; with ``auto`` or
 ``ray://…`` it joins that cluster; a Ray already initialised in this process
-(a notebook, the tests) is used as it is.
+(a notebook, the tests) is used as it is.  Whichever it is, a Ray with token
+authentication off prints a one-line warning (:mod:`tdlab.executors.ray_auth`).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from tdlab.engine.population import episodes_of
 from tdlab.errors import RunFailed, UserError
 from tdlab.executors.clock import SimulationClock
 from tdlab.executors.ray_address import check_reachable
+from tdlab.executors.ray_auth import refused_message, warn_if_auth_off
 from tdlab.executors.shard_task import ShardInput, ShardOutput, run_shard
 from tdlab.executors.shards import Shard, plan_shards
 
@@ -61,6 +63,7 @@ def ray_session(address: str | None) -> Iterator[Any]:
     import ray
 
     if ray.is_initialized():
+        warn_if_auth_off()
         yield ray
         return
     quiet = dict(logging_level=logging.ERROR, log_to_driver=False)
@@ -76,7 +79,10 @@ def ray_session(address: str | None) -> Iterator[Any]:
                 ray.init(include_dashboard=False, **quiet)
     except (ConnectionError, RuntimeError, ValueError) as exc:
         where = f"--address {address}" if address else "--executor ray"
+        if isinstance(exc, ray.exceptions.AuthenticationError):
+            raise UserError(refused_message(where)) from None
         raise UserError(f"{where}: cannot start or join a Ray cluster ({exc})".replace("\n", " ")) from None
+    warn_if_auth_off()
     try:
         yield ray
     finally:
