@@ -48,8 +48,8 @@ def _spaces(study) -> tuple[int, int, int | None]:
     if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1:
         return int(obs_space.shape[0]), int(act_space.n), None
     raise UserError(f"env.id: {env_id} has a {obs_space} observation space; the python path takes a 1-D Box "
-                    "(features bins or random_units), or a Discrete, a Tuple of Discrete or a MultiDiscrete "
-                    "(features discrete: one table index)")
+                    "(features bins; random_units, polynomial, fourier, rbf or tiles), or a Discrete, a Tuple of "
+                    "Discrete or a MultiDiscrete (features discrete: one table index)")
 
 
 def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
