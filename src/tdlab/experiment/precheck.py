@@ -47,4 +47,3 @@ def refuse_before_the_engine(configurations, engine: Engine) -> None:
     budget = estimate(configurations, spaces)
     budget.check_memory()
     budget.check_steps()
-
