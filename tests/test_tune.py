@@ -127,7 +127,7 @@ def test_resume_continues_to_more_trials_and_keeps_the_earlier_ones(tuned, tmp_p
     assert {p.name: p.read_bytes() for p in copy.iterdir() if p.is_file()} == snapshot
 
 
-def test_an_interrupted_batch_is_asked_again_on_resume(tmp_path):
+def test_an_interrupted_batch_is_left_out_of_the_storage_and_resume_runs_it(tmp_path):
     study = cliff_study(episodes=10)
     out = tmp_path / "out"
     batch = [None]
@@ -141,20 +141,16 @@ def test_an_interrupted_batch_is_asked_again_on_resume(tmp_path):
                    on_batch=lambda index, *_: batch.__setitem__(0, index), plots=False)
     kept = json.loads((out / files.TUNE_FILE).read_text())
     assert kept["state"] == "running" and kept["finished_trials"] == 3  # the first batch is in the folder
+    first = pd.read_csv(out / files.TRIALS_FILE)
     import optuna
 
     stored = optuna.load_study(study_name="tune-cliff", storage=f"sqlite:///{out / files.STORAGE_FILE}")
-    interrupted = [t.params for t in stored.trials if t.state.name == "RUNNING"]
-    assert len(interrupted) == 3
+    assert [t.state.name for t in stored.trials] == ["COMPLETE"] * 3  # the interrupted batch left nothing
     results = tdlab.tune(study, trials=6, batch=3, out=out, seed=1, resume=True, plots=False)
-    trials = results.trials
-    assert results.run["finished_trials"] == 6
-    failed = trials[trials["state"] == "FAIL"]
-    assert len(failed) == 3 and (failed["why"].isna() | (failed["why"] == "")).all()  # the interrupted ones
-    complete = trials[trials["state"] == "COMPLETE"]
-    asked_again = [{k.removeprefix("params."): row[k] for k in trials.columns if k.startswith("params.")}
-                   for _, row in complete.iloc[3:].iterrows()]
-    assert asked_again == interrupted  # the same trials, run this time
+    trials = pd.read_csv(out / files.TRIALS_FILE)
+    assert results.run["finished_trials"] == 6 and list(trials["state"]) == ["COMPLETE"] * 6
+    assert list(trials["batch"]) == [0, 0, 0, 1, 1, 1]
+    pd.testing.assert_frame_equal(trials.iloc[:3], first, check_dtype=False)
 
 
 def test_the_grid_sampler_runs_every_grid_point_once(tmp_path):

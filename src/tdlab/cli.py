@@ -315,7 +315,7 @@ def tune(
     direction: Optional[str] = typer.Option(None, "--direction", help="maximize or minimize (default: the objective's)."),
     sampler: str = typer.Option("tpe", "--sampler", help="tpe, cmaes, random or grid (Optuna's samplers)."),
     seed: int = typer.Option(0, "--seed", help="The sampler's seed (the agents' seeds are the study's)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue the tuning kept in --out (and --storage)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the tuning kept in --out (and --storage): a stopped batch is drawn again."),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds (agents) per trial."),
     episodes: Optional[int] = typer.Option(None, "--episodes", help="Training episodes per agent."),
     assignments: List[str] = typer.Option([], "--set", help="Override KEY=VALUE (dotted key, YAML value); repeatable."),

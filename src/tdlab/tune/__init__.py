@@ -59,12 +59,11 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
         target = files.check_tune_target(target, resume)
         refuse_before_the_engine(settings.probes, engine)
         from tdlab.tune.results import TuneRecorder
-        from tdlab.tune.runner import open_study, requeue_interrupted, tune_loop
+        from tdlab.tune.runner import open_study, tune_loop
 
         target.mkdir(parents=True, exist_ok=True)
         url = storage or f"sqlite:///{(target / files.STORAGE_FILE).resolve()}"
         optuna_study = open_study(settings, url, resume)
-        requeue_interrupted(optuna_study)
         recorder = TuneRecorder(settings, optuna_study, target, url, plots=plots)
         recorder.write(final=False)  # the folder says what it is from the start (and --resume finds it)
         tune_loop(settings, optuna_study, engine=engine, executor=options, progress=progress, on_batch=on_batch,

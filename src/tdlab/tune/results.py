@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from tdlab.tune import folder as files
-from tdlab.tune.runner import BATCH_ATTR, WHY_ATTR, BatchRecord, TuneSettings, finished_trials
+from tdlab.tune.runner import BATCH_ATTR, SUMMARY_ATTR, WHY_ATTR, BatchRecord, TuneSettings, finished_trials
 
 
 def trials_table(study) -> pd.DataFrame:
@@ -29,8 +29,8 @@ def trials_table(study) -> pd.DataFrame:
                "value": trial.value if trial.value is not None else math.nan,
                "batch": trial.user_attrs.get(BATCH_ATTR)}
         row.update({f"params.{k}": v for k, v in trial.params.items()})
-        row.update({k: (math.nan if v is None else v) for k, v in trial.user_attrs.items()
-                    if k.startswith("summary.") and k.removeprefix("summary.") not in trial.params})
+        row.update({f"summary.{k}": (math.nan if v is None else v)
+                    for k, v in (trial.user_attrs.get(SUMMARY_ATTR) or {}).items() if k not in trial.params})
         row["why"] = trial.user_attrs.get(WHY_ATTR)  # None (empty in trials.csv) unless tdlab failed the trial
         rows.append(row)
     columns = ["number", "state", "value", "batch"]

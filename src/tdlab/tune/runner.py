@@ -12,9 +12,10 @@ Samplers are Optuna's: TPE (with the constant liar, so the trials of one
 batch spread out instead of piling on one guess), CMA-ES, random search and
 the grid.  Storage is Optuna's too: SQLite in the output folder unless
 ``storage`` names any URL Optuna accepts, so several machines can share a
-study.  A resumed tuning continues from the stored trials (Optuna's samplers
-keep their random state in memory only, so its later suggestions may differ
-from an uninterrupted tuning's; the trials already run stay as they are).
+study.  A batch is drawn in memory and stored once it is told; a resumed
+tuning continues from the stored trials and draws an interrupted batch again
+(Optuna's samplers keep their random state in memory only, so its later draws
+may differ from an uninterrupted tuning's).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ SAMPLERS = ("tpe", "cmaes", "random", "grid")
 #: The Optuna study's user attribute that holds what the tuning is (checked by --resume).
 SETTINGS_ATTR = "tdlab"
 #: A trial's user attribute: why it failed (a non-finite objective), and the batch it ran in.
-WHY_ATTR, BATCH_ATTR = "why", "batch"
+WHY_ATTR, BATCH_ATTR, SUMMARY_ATTR = "why", "batch", "summary"
 
 
 @dataclass
@@ -163,9 +164,7 @@ def make_sampler(settings: TuneSettings):
     if settings.sampler == "random":
         return optuna.samplers.RandomSampler(seed=settings.seed)
     if settings.sampler == "grid":
-        # The grid's points are queued in the storage when the tuning is made (see open_study); Optuna's own
-        # GridSampler stops the study from a callback once the grid is done, which ask-and-tell cannot take.
-        return optuna.samplers.RandomSampler(seed=settings.seed)
+        return optuna.samplers.GridSampler({p.key: p.grid() for p in settings.parameters}, seed=settings.seed)
     try:
         import cmaes  # noqa: F401 - Optuna's CMA-ES sampler needs it
     except ImportError:
@@ -178,7 +177,8 @@ def open_study(settings: TuneSettings, storage: str, resume: bool):
     optuna = require_optuna()
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sampler = make_sampler(settings)
+    # The stored study draws nothing itself (ask_batch draws in memory): its sampler is never used.
+    sampler = optuna.samplers.RandomSampler(seed=settings.seed)
     names = optuna.get_all_study_names(storage)
     if resume:
         if settings.name not in names:
@@ -197,46 +197,22 @@ def open_study(settings: TuneSettings, storage: str, resume: bool):
     study = optuna.create_study(study_name=settings.name, storage=storage, sampler=sampler,
                                 direction=settings.direction)
     study.set_user_attr(SETTINGS_ATTR, json.loads(json.dumps(settings.identity(), default=str)))
-    if settings.sampler == "grid":
-        for point in grid_points(settings):
-            study.enqueue_trial(point, skip_if_exists=False)
     return study
 
 
-def grid_points(settings: TuneSettings) -> list[dict]:
-    """Every point of the search grid, in an order shuffled by the seed (as Optuna's GridSampler visits them)."""
-    import itertools
-    import random
-
-    points = [dict(zip((p.key for p in settings.parameters), values))
-              for values in itertools.product(*(p.grid() for p in settings.parameters))]
-    random.Random(settings.seed).shuffle(points)
-    return points
-
-
 def finished_trials(study) -> list:
-    """Trials that count towards ``--trials``: complete, pruned, or failed with a reason of tdlab's (not interrupted)."""
-    from optuna.trial import TrialState
-
-    return [t for t in study.get_trials(deepcopy=False)
-            if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
-            or (t.state == TrialState.FAIL and WHY_ATTR in t.user_attrs)]
-
-
-def requeue_interrupted(study) -> int:
-    """Trials left running by an interrupted tuning are marked failed and asked again first; returns how many."""
-    from optuna.trial import TrialState
-
-    running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    for trial in running:
-        study.tell(trial.number, state=TrialState.FAIL)
-        study.enqueue_trial(trial.params, skip_if_exists=False)
-    return len(running)
+    """The stored trials (each is stored once its batch is told: complete, or failed saying why)."""
+    return [t for t in study.get_trials(deepcopy=False) if t.state.is_finished()]
 
 
 def batch_study(settings: TuneSettings, trials: list) -> dict:
     """The study that runs a batch: the tuned study with one case per trial (``trial N``)."""
-    return {**settings.raw, "cases": [{"label": f"trial {t.number}", **t.params} for t in trials]}
+    return {**settings.raw, "cases": [{"label": candidate_label(i), **t.params} for i, t in enumerate(trials)]}
+
+
+def candidate_label(index: int) -> str:
+    """The case label of a batch's ``index``-th trial (its number in the storage is known once it is told)."""
+    return f"candidate {index}"
 
 
 def trial_configurations(prepared, trials: list) -> list[int]:
@@ -252,7 +228,7 @@ def trial_configurations(prepared, trials: list) -> list[int]:
     by_settings = {settings_fingerprint(c.study): c.index for c in prepared.configurations}
     indices = []
     for trial in trials:
-        index = by_label.get(f"trial {trial.number}")
+        index = by_label.get(candidate_label(len(indices)))
         if index is None:
             alone = {**{k: v for k, v in prepared.raw.items() if k != "cases"}, "cases": [dict(trial.params)]}
             index = by_settings[settings_fingerprint(expand(alone)[1][0].study)]
@@ -274,30 +250,63 @@ def run_batch(settings: TuneSettings, trials: list, *, engine: str, executor, pr
     return results, trial_configurations(prepared, trials)
 
 
-def tell_batch(study, settings: TuneSettings, trials: list, results, configs: list[int], batch_index: int) -> None:
-    """Tell Optuna each trial's objective (a non-finite one fails the trial, saying why) and keep its summary."""
-    from optuna.trial import TrialState
+def tell_batch(study, settings: TuneSettings, trials: list, results, configs: list[int], batch_index: int,
+               distributions: dict) -> list[int]:
+    """Store the batch's trials, told: each one's objective (a non-finite one fails it, saying why) and summary.
+
+    The trials were drawn in memory (:func:`ask_batch`); they are written to
+    the storage together, once the batch has run, each with the attributes
+    the sampler set while drawing it (the grid sampler's point), so the next
+    batch's draws know them.  Returns their numbers in the storage.
+    """
+    from optuna.trial import TrialState, create_trial
 
     summary = results.summary.set_index("config")
     if settings.objective not in summary.columns:
         raise UserError(f"--objective {settings.objective}: not a column of this study's summary (it has "
                         f"{', '.join(c for c in summary.columns if c.endswith(('mean', 'iqm', 'rate')))})")
+    told = []
     for trial, config in zip(trials, configs):
         row = summary.loc[config]
+        numbers_of_row = {}
         for column in summary.columns:
             value = row[column]
             if column not in ("label", "case") and isinstance(value, numbers.Real) and not isinstance(value, bool):
                 value = float(value)  # numpy's numbers too; JSON for the storage
-                trial.set_user_attr(f"summary.{column}", value if math.isfinite(value) else None)
-        trial.set_user_attr(BATCH_ATTR, batch_index)
+                numbers_of_row[column] = value if math.isfinite(value) else None
+        attributes = {SUMMARY_ATTR: numbers_of_row, BATCH_ATTR: batch_index}
         value = float(row[settings.objective])
+        drawn = trial.study._storage.get_trial(trial._trial_id)  # the draw's own attributes (the grid's point)
+        common = dict(params=dict(trial.params), distributions={k: distributions[k] for k in trial.params},
+                      system_attrs=dict(drawn.system_attrs))
         if math.isfinite(value):
-            study.tell(trial, value)
+            told.append(create_trial(state=TrialState.COMPLETE, value=value, user_attrs=attributes, **common))
             continue
         why = (f"every seed diverged ({int(row['diverged'])} of {int(row['seeds'])})"
                if int(row["diverged"]) == int(row["seeds"]) else f"{settings.objective} is not a finite number")
-        trial.set_user_attr(WHY_ATTR, why)
-        study.tell(trial, state=TrialState.FAIL)
+        told.append(create_trial(state=TrialState.FAIL, user_attrs={**attributes, WHY_ATTR: why}, **common))
+    first = len(study.get_trials(deepcopy=False))
+    study.add_trials(told)
+    return list(range(first, first + len(told)))
+
+
+def ask_batch(study, sampler, distributions: dict, count: int, direction: str) -> list:
+    """``count`` trials drawn by ``sampler`` from every trial stored so far, in memory.
+
+    The draws are made on an in-memory copy of the stored trials: a sampler
+    reading a database for each of a batch's draws (TPE reads every trial for
+    each, the batch's own running ones included) would cost more than the
+    batch's simulation.  With TPE's constant liar, each draw sees the batch's
+    earlier ones as running, so a batch spreads out.  The trials are stored
+    when the batch is told (:func:`tell_batch`).
+    """
+    import optuna
+
+    mirror = optuna.create_study(direction=direction, sampler=sampler)
+    mirror.add_trials(finished_trials(study))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the grid sampler's "exhausted" note: trials are capped
+        return [mirror.ask(distributions) for _ in range(count)]
 
 
 def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=None,
@@ -313,25 +322,22 @@ def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=N
     told (the folder is written there).
     """
     distributions = {p.key: p.distribution() for p in settings.parameters}
+    sampler = make_sampler(settings)
     records = []
     batch_index = len({t.user_attrs.get(BATCH_ATTR) for t in finished_trials(study)} - {None})
     while True:
         left = settings.trials - len(finished_trials(study))
         if left <= 0:
             break
-        trials = []
-        for _ in range(min(settings.batch, left)):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # the grid sampler's "exhausted" note: trials are capped
-                trials.append(study.ask(distributions))
         started = time.perf_counter()
+        trials = ask_batch(study, sampler, distributions, min(settings.batch, left), settings.direction)
         hook = None if on_batch is None else (
             lambda prepared, i=batch_index, n=len(trials): on_batch(i, n, settings.seeds, prepared.total_episodes))
-        # An interrupt or failure here leaves the batch's trials "running" in the storage: --resume asks them again.
+        # An interrupt or a failure here leaves the batch out of the storage: --resume draws it again.
         results, configs = run_batch(settings, trials, engine=engine, executor=executor, progress=progress,
                                      status=status, prepared_hook=hook)
-        tell_batch(study, settings, trials, results, configs, batch_index)
-        record = BatchRecord(batch_index, [t.number for t in trials], round(time.perf_counter() - started, 3),
+        numbers_told = tell_batch(study, settings, trials, results, configs, batch_index, distributions)
+        record = BatchRecord(batch_index, numbers_told, round(time.perf_counter() - started, 3),
                              results.run["simulation_seconds"], results.run["agent_steps"])
         records.append(record)
         if after_batch is not None:
