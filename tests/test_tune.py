@@ -297,3 +297,12 @@ def test_tdlab_report_of_a_tuning_folder_shows_trials_figures_and_the_best(tuned
     # A tuning folder's report is a page of its own.
     mixed = runner.invoke(app, ["report", str(out), str(out), "--out", str(tmp_path / "x.html")])
     assert mixed.exit_code == 2 and not (tmp_path / "x.html").exists()
+
+
+def test_a_tuning_on_ray_stores_the_trials_of_the_local_one(ray_instance, tmp_path):
+    study = cliff_study(episodes=10)
+    local = tdlab.tune(study, trials=4, batch=2, out=tmp_path / "local", seed=5, plots=False)
+    on_ray = tdlab.tune(study, trials=4, batch=2, out=tmp_path / "ray", seed=5, executor="ray", plots=False)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "ray" / files.TRIALS_FILE),
+                                  pd.read_csv(tmp_path / "local" / files.TRIALS_FILE))
+    assert on_ray.best_params == local.best_params
