@@ -43,6 +43,18 @@ def cliff_study(**changes) -> dict:
     return study
 
 
+def cartpole_study() -> dict:
+    """Tabular Q-learning on binned CartPole, 60 episodes: greedy returns that differ between trials early on."""
+    from tdlab.experiment.study import read_study
+
+    study = read_study("cartpole-exploration")
+    for key in ("cases", "snapshots", "plots", "description"):
+        study.pop(key)
+    return {**study, "name": "tune-cartpole", "episodes": 60, "seeds": 3, "test_episodes": 0,
+            "search": {"learner.alpha": {"low": 0.01, "high": 1.0, "log": True},
+                       "exploration.epsilon": {"low": 0.0, "high": 0.5}}}
+
+
 def write(path: Path, study: dict) -> Path:
     path.write_text(yaml.safe_dump(study, sort_keys=False))
     return path
@@ -306,3 +318,38 @@ def test_a_tuning_on_ray_stores_the_trials_of_the_local_one(ray_instance, tmp_pa
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "ray" / files.TRIALS_FILE),
                                   pd.read_csv(tmp_path / "local" / files.TRIALS_FILE))
     assert on_ray.best_params == local.best_params
+
+
+def test_pruned_trials_stop_in_the_same_run_and_leave_the_others_unchanged(tmp_path):
+    """Random draws (the same with and without pruning): pruned trials' agents stop early; the rest are unchanged."""
+    study = {**cartpole_study(), "evaluation": {"every": 10, "episodes": 2}}
+    plain = tdlab.tune(study, trials=12, batch=3, out=tmp_path / "plain", sampler="random", seed=2, plots=False)
+    pruned = tdlab.tune(study, trials=12, batch=3, out=tmp_path / "pruned", sampler="random", seed=2,
+                        pruner="median", plots=False)
+    a, b = plain.trials, pruned.trials
+    params = [c for c in a.columns if c.startswith("params.")]
+    pd.testing.assert_frame_equal(a[params], b[params])  # the same draws
+    stopped = b[b["state"] == "PRUNED"]
+    assert len(stopped) >= 1 and (b.loc[b["batch"] < 2, "state"] == "COMPLETE").all()  # 5 complete trials first
+    assert (stopped["pruned_at"] < 60).all() and stopped["summary.final_return_mean"].isna().all()
+    kept = b["state"] == "COMPLETE"
+    assert (a.loc[kept, "value"] == b.loc[kept, "value"]).all()  # a trial's numbers do not depend on the others
+    steps = {run: [batch["agent_steps"] for batch in r.run["batches"]] for run, r in (("a", plain), ("b", pruned))}
+    assert sum(steps["b"]) < sum(steps["a"]) and steps["b"][:2] == steps["a"][:2]
+    import optuna
+
+    stored = optuna.load_study(study_name="tune-cartpole",
+                               storage=f"sqlite:///{tmp_path / 'pruned' / files.STORAGE_FILE}")
+    for trial in stored.trials:
+        assert sorted(trial.intermediate_values) == list(range(10, 10 * len(trial.intermediate_values) + 1, 10))
+        if trial.state.name == "PRUNED":
+            assert max(trial.intermediate_values) == trial.user_attrs["pruned_at"]
+
+
+def test_pruning_needs_evaluation_rows_and_the_local_executor(tmp_path):
+    with pytest.raises(UserError, match="evaluation"):
+        tdlab.tune(cliff_study(), trials=2, out=tmp_path / "a", pruner="median")
+    with pytest.raises(UserError, match="--executor local"):
+        tdlab.tune(cliff_study(evaluation={"every": 10, "episodes": 1}), trials=2, out=tmp_path / "b",
+                   pruner="median", executor="ray")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -83,7 +83,7 @@ def prepare(study: str | Path | dict | Study | ResolvedStudy, *, engine: Engine 
 
 def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = None, *,
             executor: ExecutorOptions | None = None, out: str | Path | None = None, resume: bool = False,
-            status: Status | None = None, clock: SimulationClock | None = None) -> Results:
+            status: Status | None = None, clock: SimulationClock | None = None, stopper=None) -> Results:
     """Run a prepared study and gather its :class:`Results`.
 
     ``executor`` says where the agents run (default: this process, see
@@ -96,11 +96,13 @@ def execute(prepared: Prepared, progress: Callable[[int, int], None] | None = No
     ``clock`` (made by the caller to show the seconds while the run goes, as the
     command line's progress bar does) is started here; its final reading is
     ``run.json``'s ``simulation_seconds`` (see :mod:`tdlab.executors.clock`).
+    ``stopper`` may end compiled agents early, between blocks of episodes
+    (:data:`tdlab.engine.compiled_runner.Stopper`; ``tdlab tune``'s pruning).
     """
     start = time.perf_counter()
     clock = clock if clock is not None else SimulationClock()
     clock.start(start)
-    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume, clock)
+    outcome = run_population(prepared, executor or ExecutorOptions(), progress, status, out, resume, clock, stopper)
     from tdlab.stopping import pause_for_test
 
     pause_for_test("simulation-end")  # TEST ONLY (tests/test_kill_resume.py): a no-op unless asked for

@@ -314,6 +314,8 @@ def tune(
                                   "(e.g. final_return_iqm, final_return_ci_low, test_return_mean)."),
     direction: Optional[str] = typer.Option(None, "--direction", help="maximize or minimize (default: the objective's)."),
     sampler: str = typer.Option("tpe", "--sampler", help="tpe, cmaes, random or grid (Optuna's samplers)."),
+    pruner: str = typer.Option("none", "--pruner", help="none, median or halving: stop a trial whose evaluation "
+                               "rows fall behind, in the same run (the study needs evaluation:)."),
     seed: int = typer.Option(0, "--seed", help="The sampler's seed (the agents' seeds are the study's)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the tuning kept in --out (and --storage): a stopped batch is drawn again."),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds (agents) per trial."),
@@ -328,7 +330,8 @@ def tune(
     from tdlab.tune.command import tune_command
 
     tune_command(console, out, _fail, study=study, trials=trials, batch=batch, out_dir=out_dir, storage=storage,
-                 objective=objective, direction=direction, sampler=sampler, seed=seed, resume=resume, seeds=seeds,
+                 objective=objective, direction=direction, sampler=sampler, pruner=pruner, seed=seed, resume=resume,
+                 seeds=seeds,
                  episodes=episodes, assignments=assignments, engine=engine, executor=executor, address=address,
                  plots=plots)
 

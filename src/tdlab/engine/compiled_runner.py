@@ -39,10 +39,17 @@ class Checkpoint(Protocol):
         """Keep the state: every agent has run its episodes before ``next_episode``."""
 
 
+#: ``stopper(rows, start, stop, returns) -> mask``: after the chunk of engine episodes ``[start, stop)`` of the
+#: agents in log rows ``rows`` (``returns[i, j]``: row i's return in episode ``start + j``, NaN where none ran),
+#: which of these agents to end now (a pruned trial's: they run no further episode).
+Stopper = Callable[[np.ndarray, int, int, np.ndarray], np.ndarray]
+
+
 def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: np.ndarray,
                  progress: Progress | None = None, chunks: int = 50, first_episode: int = 0,
                  checkpoint: Checkpoint | None = None,
-                 compile_lock: Callable[[], AbstractContextManager] | None = None) -> None:
+                 compile_lock: Callable[[], AbstractContextManager] | None = None,
+                 stopper: Stopper | None = None) -> None:
     """Train and test ``agents`` (one kernel: see :func:`tdlab.engine.population.kernel_signature`) on ``env``.
 
     The agents start at episode ``first_episode`` from their own ``w`` and
@@ -54,6 +61,10 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     these array types, so that processes sharing a numba cache compile each
     kernel once.  The agents' ``w`` (and visit counts) are the rows of the one
     array the kernel updates (see :func:`tdlab.engine.parts.gather`).
+
+    ``stopper`` (if given) sees each chunk's returns and may end agents early
+    (see :data:`Stopper`): an agent it names runs no episode after the chunk,
+    and its episodes left are counted as done for ``progress``.
     """
     studies = [a.study for a in agents]
     n = len(agents)
@@ -89,6 +100,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     # Each thread's working arrays, made once (numpy) and lent to its agents in turn by the kernel.
     works = [(block, kernel.work_arrays(w, encoder_arrays, obs_dim, block, rng)) for block in blocks]
     n_stats = len(env.stats)
+    stopped = [0]  # episodes of agents the stopper ended, not yet shown to progress
 
     def run_chunk(start: int, stop: int) -> int:
         """Run episodes ``[start, stop)`` into a window of records, hand it to the log; return its agent-steps."""
@@ -109,6 +121,11 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         # An episode that did not run (an agent that ended or diverged) stays NaN in the window.
         log.add_block(rows, start, ret, disc_ret, length, eps_out,
                       {name: stats_out[:, :, j] for j, name in enumerate(env.stats)})
+        if stopper is not None:
+            ending = np.asarray(stopper(rows, start, stop, ret), dtype=bool) & (n_total > stop)
+            if ending.any():
+                stopped[0] += int((n_total[ending] - stop).sum())  # episodes that will not run: counted as done
+                n_total[ending] = stop
         return int(length.sum())
 
     def store() -> None:
@@ -144,7 +161,8 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         steps += chunk_steps
         if progress is not None:
             finished = np.clip(np.minimum(stop, n_total) - start, 0, None)
-            progress(int(finished.sum()), chunk_steps)
+            progress(int(finished.sum()) + stopped[0], chunk_steps)
+            stopped[0] = 0
         if checkpoint is not None and stop < total and checkpoint.due():
             store()
             checkpoint.save(stop)

@@ -21,7 +21,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from tdlab.engine.agents import Agent, EpisodeLog
-from tdlab.engine.compiled_runner import Progress, run_compiled
+from tdlab.engine.compiled_runner import Progress, Stopper, run_compiled
 from tdlab.engine.parts import parts_of
 from tdlab.engine.python_runner import run_agent_python
 from tdlab.envs.compiled import COMPILED_ENVS
@@ -70,12 +70,15 @@ class _GroupCheckpoint:
 
 def run_agents(agents: list[Agent], compiled: list[bool], log: EpisodeLog, start: np.ndarray | None = None,
                progress: Progress | None = None, checkpoint: PopulationCheckpoint | None = None,
-               compile_lock: Callable[[], AbstractContextManager] | None = None) -> np.ndarray:
+               compile_lock: Callable[[], AbstractContextManager] | None = None,
+               stopper: Stopper | None = None) -> np.ndarray:
     """Run ``agents[k]`` from episode ``start[k]`` (default 0) to its end, into row ``k`` of ``log``.
 
     Returns where every agent stands at the end (its number of episodes).  A
     python-path agent cannot stop half-way (its Gymnasium environment's own
     random state is not kept), so it starts from episode 0 or not at all.
+    ``stopper`` may end compiled agents early (:data:`~tdlab.engine.compiled_runner.Stopper`);
+    python-path agents run to their end.
     """
     n = len(agents)
     totals = np.array([episodes_of(a) for a in agents], dtype=np.int64)
@@ -89,7 +92,7 @@ def run_agents(agents: list[Agent], compiled: list[bool], log: EpisodeLog, start
         group_checkpoint = (None if checkpoint is None
                             else _GroupCheckpoint(checkpoint, next_episode, rows_array, totals[rows_array]))
         run_compiled([agents[k] for k in rows], COMPILED_ENVS[signature[0]], log, rows_array, progress,
-                     first_episode=first, checkpoint=group_checkpoint, compile_lock=compile_lock)
+                     first_episode=first, checkpoint=group_checkpoint, compile_lock=compile_lock, stopper=stopper)
         next_episode[rows_array] = totals[rows_array]
         if checkpoint is not None and checkpoint.due():
             checkpoint.save(next_episode)

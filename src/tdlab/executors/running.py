@@ -10,7 +10,8 @@ from typing import Any, Callable
 import numpy as np
 
 from tdlab.engine.agents import EpisodeLog
-from tdlab.engine.compiled_runner import Progress
+from tdlab.engine.compiled_runner import Progress, Stopper
+from tdlab.errors import UserError
 from tdlab.executors.clock import SimulationClock
 from tdlab.executors.options import ExecutorOptions
 
@@ -29,12 +30,13 @@ class Outcome:
 
 def run_population(prepared, options: ExecutorOptions, progress: Progress | None = None,
                    status: Status | None = None, out_dir: str | Path | None = None, resume: bool = False,
-                   clock: SimulationClock | None = None) -> Outcome:
+                   clock: SimulationClock | None = None, stopper: Stopper | None = None) -> Outcome:
     """Run ``prepared``'s agents with ``options``; keep work in ``out_dir`` (if given) and resume from it.
 
     ``clock`` (started by the caller) is told what not to count as simulation
     (see :mod:`tdlab.executors.clock`): this process's compile seconds, and on
-    Ray the seconds before the first shard simulates.
+    Ray the seconds before the first shard simulates.  ``stopper`` (the local
+    executor only) may end agents early (a tuning's pruning).
     """
     from tdlab.executors.resume import KeptWork, run_identity
     from tdlab.results.rundir import remove_owned
@@ -76,11 +78,13 @@ def run_population(prepared, options: ExecutorOptions, progress: Progress | None
     elif options.kind == "ray":
         from tdlab.executors.ray_executor import run_ray
 
+        if stopper is not None:
+            raise UserError("pruning stops agents as they run, in this process: it needs --executor local")
         provenance = run_ray(agents, compiled, log, next_episode, options, progress, status, kept, clock)
     else:
         from tdlab.executors.local import run_local
 
-        provenance = run_local(agents, compiled, log, next_episode, options, progress, kept)
+        provenance = run_local(agents, compiled, log, next_episode, options, progress, kept, stopper=stopper)
     provenance["seconds"] = round(time.perf_counter() - start, 3)
     if resumed is not None:
         provenance["resumed"] = resumed

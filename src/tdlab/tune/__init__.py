@@ -27,7 +27,7 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
          resume: bool = False, engine: str = "auto", executor: str = "local", address: str | None = None,
          shards: int | None = None, set: dict[str, Any] | None = None,
          progress: Callable[[int, int], None] | None = None, on_batch=None, plots: bool = True,
-         **overrides: Any):
+         pruner: str = "none", **overrides: Any):
     """Tune ``study``'s ``search`` parameters: ``trials`` trials, ``batch`` at a time, written to ``out``.
 
     Each batch is one population (its trials × the study's seeds) on the
@@ -36,6 +36,8 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
     ``final_return_ci_low``), ``direction`` defaults to the objective's natural
     one.  ``storage`` is any URL Optuna accepts (default: SQLite in ``out``);
     ``resume=True`` continues the tuning kept in ``out`` (and ``storage``).
+    ``pruner`` (``"median"`` or ``"halving"``; the study needs ``evaluation``
+    rows) stops a trial that falls behind in the same run (:mod:`tdlab.tune.pruning`).
     ``overrides``/``set`` change the study as for :func:`tdlab.run`.
     Returns :class:`tdlab.tune.results.TuneResults`.
     """
@@ -53,6 +55,10 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
         raise UserError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
     settings = prepare_tuning(study, trials=trials, batch=batch, objective=objective, direction=direction,
                               sampler=sampler, seed=seed, set=set, **overrides)
+    from tdlab.tune.pruning import check_pruner
+
+    settings.pruner = check_pruner(pruner, evaluation=settings.evaluation, direction=settings.direction,
+                                   executor=executor)
     options = ExecutorOptions(executor, address, shards)
     target = Path(out)
     with rundir.sole_writer(target, command=f"tdlab.tune(out={str(out)!r}) in {describe_command()}"):

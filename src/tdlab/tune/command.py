@@ -18,7 +18,7 @@ from tdlab.excerpt import printable
 
 
 def tune_command(console, out, fail, *, study: str, trials: int, batch: int, out_dir: Path, storage, objective: str,
-                 direction, sampler: str, seed: int, resume: bool, seeds, episodes, assignments, engine: str,
+                 direction, sampler: str, pruner: str, seed: int, resume: bool, seeds, episodes, assignments, engine: str,
                  executor: str, address, plots: bool) -> None:
     """Run ``tdlab tune`` (``console``: messages and progress, ``out``: results, ``fail``: the CLI's refusal)."""
     import typer
@@ -51,7 +51,7 @@ def tune_command(console, out, fail, *, study: str, trials: int, batch: int, out
             results = tune(study, trials=trials, batch=batch, out=out_dir, storage=storage, objective=objective,
                            direction=direction, sampler=sampler, seed=seed, resume=resume, engine=engine,
                            executor=executor, address=address, set=overrides, progress=progress,
-                           on_batch=on_batch, plots=plots)
+                           on_batch=on_batch, plots=plots, pruner=pruner)
     except KeyboardInterrupt as exc:
         stopped = "stopped by SIGTERM" if isinstance(exc, Terminated) else "interrupted"
         console.print(f"[yellow]{stopped}:[/] the batch under way did not finish; {escape(str(out_dir))} holds every "

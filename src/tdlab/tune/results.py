@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from tdlab.tune import folder as files
-from tdlab.tune.runner import BATCH_ATTR, SUMMARY_ATTR, WHY_ATTR, BatchRecord, TuneSettings, finished_trials
+from tdlab.tune.runner import BATCH_ATTR, PRUNED_ATTR, SUMMARY_ATTR, WHY_ATTR, BatchRecord, TuneSettings, finished_trials
 
 
 def trials_table(study) -> pd.DataFrame:
@@ -32,6 +32,7 @@ def trials_table(study) -> pd.DataFrame:
         row.update({f"summary.{k}": (math.nan if v is None else v)
                     for k, v in (trial.user_attrs.get(SUMMARY_ATTR) or {}).items() if k not in trial.params})
         row["why"] = trial.user_attrs.get(WHY_ATTR)  # None (empty in trials.csv) unless tdlab failed the trial
+        row["pruned_at"] = trial.user_attrs.get(PRUNED_ATTR)  # the training episodes a pruned trial had done
         rows.append(row)
     columns = ["number", "state", "value", "batch"]
     table = pd.DataFrame(rows, columns=None if rows else columns)
@@ -111,6 +112,7 @@ class TuneRecorder:
             "objective": self.settings.objective,
             "direction": self.settings.direction,
             "sampler": self.settings.sampler,
+            "pruner": self.settings.pruner,
             "seed": self.settings.seed,
             "trials": self.settings.trials,
             "batch": self.settings.batch,

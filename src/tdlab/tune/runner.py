@@ -38,7 +38,7 @@ SAMPLERS = ("tpe", "cmaes", "random", "grid")
 #: The Optuna study's user attribute that holds what the tuning is (checked by --resume).
 SETTINGS_ATTR = "tdlab"
 #: A trial's user attribute: why it failed (a non-finite objective), and the batch it ran in.
-WHY_ATTR, BATCH_ATTR, SUMMARY_ATTR = "why", "batch", "summary"
+WHY_ATTR, BATCH_ATTR, SUMMARY_ATTR, PRUNED_ATTR = "why", "batch", "summary", "pruned_at"
 
 
 @dataclass
@@ -58,6 +58,8 @@ class TuneSettings:
     seeds: int                     # seeds of every trial
     test_episodes: int
     probes: list = field(default_factory=list, repr=False)  # configurations at the ends of the ranges (checked)
+    pruner: str = "none"                                     # none, median or halving (tdlab.tune.pruning)
+    evaluation: tuple = (0, 0)                               # the study's (every, episodes) of evaluation rows
 
     def identity(self) -> dict:
         """What must be the same for ``--resume`` to continue a stored tuning."""
@@ -127,7 +129,7 @@ def prepare_tuning(study, *, trials: int, batch: int, objective: str = DEFAULT_O
     return TuneSettings(raw=raw, search=search, parameters=parameters, objective=objective, direction=direction,
                         sampler=sampler, seed=seed, trials=trials, batch=batch, name=base.study.name,
                         seeds=base.study.seeds, test_episodes=base.study.test_episodes,
-                        probes=checked.configurations)
+                        probes=checked.configurations, evaluation=base.study.evaluation_schedule)
 
 
 def _probes(parameters: list[Parameter]) -> list[dict]:
@@ -237,27 +239,35 @@ def trial_configurations(prepared, trials: list) -> list[int]:
 
 
 def run_batch(settings: TuneSettings, trials: list, *, engine: str, executor, progress, status, prepared_hook=None):
-    """Run one batch's trials as one population; return its Results and each trial's configuration index.
+    """Run one batch's trials as one population; return its Results, each trial's configuration, the pruning.
 
-    ``prepared_hook(prepared)`` is called once the population is built, before it runs.
+    ``prepared_hook(prepared)`` is called once the population is built, before
+    it runs.  With a pruner, the run's stopper is a
+    :class:`~tdlab.tune.pruning.BatchPruning` (returned, with what it pruned);
+    without one, ``None``.
     """
     from tdlab.api import execute, prepare
+    from tdlab.tune.pruning import BatchPruning
 
     prepared = prepare(batch_study(settings, trials), engine=engine)
+    configs = trial_configurations(prepared, trials)
     if prepared_hook is not None:
         prepared_hook(prepared)
-    results = execute(prepared, progress, executor=executor, status=status)
-    return results, trial_configurations(prepared, trials)
+    pruning = BatchPruning(prepared, trials, configs) if settings.pruner != "none" else None
+    results = execute(prepared, progress, executor=executor, status=status, stopper=pruning)
+    return results, configs, pruning
 
 
 def tell_batch(study, settings: TuneSettings, trials: list, results, configs: list[int], batch_index: int,
-               distributions: dict) -> list[int]:
+               distributions: dict, pruning=None) -> list[int]:
     """Store the batch's trials, told: each one's objective (a non-finite one fails it, saying why) and summary.
 
     The trials were drawn in memory (:func:`ask_batch`); they are written to
     the storage together, once the batch has run, each with the attributes
     the sampler set while drawing it (the grid sampler's point), so the next
-    batch's draws know them.  Returns their numbers in the storage.
+    batch's draws know them, and with the evaluation returns reported for
+    pruning (a pruned trial is stored as pruned, its value the last one
+    reported).  Returns their numbers in the storage.
     """
     from optuna.trial import TrialState, create_trial
 
@@ -266,7 +276,7 @@ def tell_batch(study, settings: TuneSettings, trials: list, results, configs: li
         raise UserError(f"--objective {settings.objective}: not a column of this study's summary (it has "
                         f"{', '.join(c for c in summary.columns if c.endswith(('mean', 'iqm', 'rate')))})")
     told = []
-    for trial, config in zip(trials, configs):
+    for position, (trial, config) in enumerate(zip(trials, configs)):
         row = summary.loc[config]
         numbers_of_row = {}
         for column in summary.columns:
@@ -277,8 +287,14 @@ def tell_batch(study, settings: TuneSettings, trials: list, results, configs: li
         attributes = {SUMMARY_ATTR: numbers_of_row, BATCH_ATTR: batch_index}
         value = float(row[settings.objective])
         drawn = trial.study._storage.get_trial(trial._trial_id)  # the draw's own attributes (the grid's point)
+        reported = dict(pruning.values[position]) if pruning is not None else {}
         common = dict(params=dict(trial.params), distributions={k: distributions[k] for k in trial.params},
-                      system_attrs=dict(drawn.system_attrs))
+                      system_attrs=dict(drawn.system_attrs), intermediate_values=reported)
+        if pruning is not None and position in pruning.pruned:
+            step = pruning.pruned[position]
+            told.append(create_trial(state=TrialState.PRUNED, value=reported[step],
+                                     user_attrs={**attributes, PRUNED_ATTR: step}, **common))
+            continue
         if math.isfinite(value):
             told.append(create_trial(state=TrialState.COMPLETE, value=value, user_attrs=attributes, **common))
             continue
@@ -290,7 +306,7 @@ def tell_batch(study, settings: TuneSettings, trials: list, results, configs: li
     return list(range(first, first + len(told)))
 
 
-def ask_batch(study, sampler, distributions: dict, count: int, direction: str) -> list:
+def ask_batch(study, sampler, distributions: dict, count: int, direction: str, pruner=None) -> list:
     """``count`` trials drawn by ``sampler`` from every trial stored so far, in memory.
 
     The draws are made on an in-memory copy of the stored trials: a sampler
@@ -302,7 +318,7 @@ def ask_batch(study, sampler, distributions: dict, count: int, direction: str) -
     """
     import optuna
 
-    mirror = optuna.create_study(direction=direction, sampler=sampler)
+    mirror = optuna.create_study(direction=direction, sampler=sampler, pruner=pruner or optuna.pruners.NopPruner())
     mirror.add_trials(finished_trials(study))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the grid sampler's "exhausted" note: trials are capped
@@ -322,7 +338,10 @@ def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=N
     told (the folder is written there).
     """
     distributions = {p.key: p.distribution() for p in settings.parameters}
+    from tdlab.tune.pruning import make_pruner
+
     sampler = make_sampler(settings)
+    pruner = make_pruner(settings.pruner)
     records = []
     batch_index = len({t.user_attrs.get(BATCH_ATTR) for t in finished_trials(study)} - {None})
     while True:
@@ -330,13 +349,13 @@ def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=N
         if left <= 0:
             break
         started = time.perf_counter()
-        trials = ask_batch(study, sampler, distributions, min(settings.batch, left), settings.direction)
+        trials = ask_batch(study, sampler, distributions, min(settings.batch, left), settings.direction, pruner)
         hook = None if on_batch is None else (
             lambda prepared, i=batch_index, n=len(trials): on_batch(i, n, settings.seeds, prepared.total_episodes))
         # An interrupt or a failure here leaves the batch out of the storage: --resume draws it again.
-        results, configs = run_batch(settings, trials, engine=engine, executor=executor, progress=progress,
-                                     status=status, prepared_hook=hook)
-        numbers_told = tell_batch(study, settings, trials, results, configs, batch_index, distributions)
+        results, configs, pruning = run_batch(settings, trials, engine=engine, executor=executor, progress=progress,
+                                              status=status, prepared_hook=hook)
+        numbers_told = tell_batch(study, settings, trials, results, configs, batch_index, distributions, pruning)
         record = BatchRecord(batch_index, numbers_told, round(time.perf_counter() - started, 3),
                              results.run["simulation_seconds"], results.run["agent_steps"])
         records.append(record)
