@@ -184,3 +184,15 @@ def test_drawing_the_figures_leaves_pyplot_to_the_user(tmp_path):
                             env={**__import__("os").environ, "MPLBACKEND": "template"})
     assert result.returncode == 0, result.stderr[-2000:]
     assert "ok template" in result.stdout
+
+
+def test_window_stats_of_every_configuration_at_once_are_each_ones_own():
+    import pandas as pd
+
+    rng = np.random.default_rng(3)
+    table = pd.DataFrame({"config": np.repeat([0, 1, 2], 40), "episode": np.tile(np.arange(20), 6),
+                          "return": rng.normal(size=120)})
+    together = windowed.window_stats_by_config(table, 7)
+    for config in (0, 1, 2):
+        pd.testing.assert_frame_equal(together[config], windowed.window_stats(table[table["config"] == config], 7),
+                                      check_names=False)

@@ -30,6 +30,18 @@ def window_stats(returns: pd.DataFrame, window: int) -> pd.DataFrame:
     return table
 
 
+def window_stats_by_config(returns: pd.DataFrame, window: int) -> dict:
+    """:func:`window_stats` of every configuration at once (one grouping): configuration → its table."""
+    keys = [returns["config"], (returns["episode"] // window).rename("window")]
+    table = returns.groupby(keys, sort=True)["return"].agg(["mean", "min", "max"])
+    out = {}
+    for config, rows in table.groupby(level=0, sort=False):
+        rows = rows.droplevel(0)
+        rows.index = rows.index * window  # the first episode of each window
+        out[config] = rows
+    return out
+
+
 def steps(stats: pd.DataFrame, window: int, episodes: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Each window of :func:`window_stats` as a flat step across the episodes it spans, for ``plot``/``fill_between``.
 
@@ -104,11 +116,13 @@ def plot_windowed_returns(episodes: pd.DataFrame, agents: pd.DataFrame, path: Pa
              "not a confidence interval).")
     fig, panels = _per_configuration(
         episodes, agents, f"{title} — return per window of {window} episodes (all seeds pooled)", words, "return")
-    for ax, _config, mine in panels:
+    train = episodes[episodes["phase"] == "train"]
+    stats = window_stats_by_config(train, window)
+    for ax, config, mine in panels:
         if mine.empty:
             _nothing(ax, "no finished episode: every seed diverged in its first")
             continue
-        x, y = steps(window_stats(mine, window), window, int(mine["episode"].max()) + 1)
+        x, y = steps(stats[config["config"]], window, int(mine["episode"].max()) + 1)
         ax.fill_between(x, y["min"], y["max"], color="tab:blue", alpha=0.15, lw=0)
         ax.plot(x, y["mean"], color="tab:blue", lw=1.5)
         ax.plot(x, y["min"], color="tab:blue", lw=0.6, ls=":")
