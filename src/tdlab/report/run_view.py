@@ -98,6 +98,17 @@ def run_facts(results: Results) -> figure_kinds.RunFacts:
     )
 
 
+def embed_png(path: Path) -> tuple[str, int, int] | str:
+    """``(data URI, width, height)`` of a PNG file small enough to embed in a page, or why it is left out."""
+    if path.stat().st_size > MAX_FIGURE_BYTES:
+        return f"larger than {MAX_FIGURE_BYTES // (1024 * 1024)} MiB, left out"
+    data = path.read_bytes()
+    size = png_size(data)
+    if size is None:
+        return "not a PNG image, left out"
+    return (data_uri(data), *size)
+
+
 def read_figures(folder: Path, facts: figure_kinds.RunFacts) -> tuple[list[Figure], list[str]]:
     """Every PNG of ``folder/plots`` as an embedded figure; the notes say what was left out and why."""
     plots = folder / rundir.PLOTS_DIR
@@ -107,16 +118,12 @@ def read_figures(folder: Path, facts: figure_kinds.RunFacts) -> tuple[list[Figur
     for path in sorted(plots.glob("*.png"), key=lambda p: figure_kinds.order(p.name)):
         if not path.is_file():
             continue
-        if path.stat().st_size > MAX_FIGURE_BYTES:
-            left_out.append(f"{path.name}: larger than {MAX_FIGURE_BYTES // (1024 * 1024)} MiB, left out")
-            continue
-        data = path.read_bytes()
-        size = png_size(data)
-        if size is None:
-            left_out.append(f"{path.name}: not a PNG image, left out")
+        embedded = embed_png(path)
+        if isinstance(embedded, str):
+            left_out.append(f"{path.name}: {embedded}")
             continue
         title, caption, alt = figure_kinds.describe(path.name, facts)
-        found.append(Figure(path.name, title, caption, alt, data_uri(data), *size))
+        found.append(Figure(path.name, title, caption, alt, *embedded))
     return found, left_out
 
 

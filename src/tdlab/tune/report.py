@@ -21,7 +21,7 @@ import yaml
 
 from tdlab.errors import UserError
 from tdlab.report import tables
-from tdlab.report.run_view import Figure, data_uri, png_size
+from tdlab.report.run_view import Figure, embed_png
 from tdlab.tune import folder as files
 from tdlab.tune.figures import CAPTIONS, HISTORY_FILE, IMPORTANCES_FILE, PARAMS_FILE
 
@@ -81,12 +81,11 @@ def figures_of(folder: Path, run: dict) -> tuple[list[Figure], list[str]]:
         if not path.is_file() or path.is_symlink():
             notes.append(f"{TITLES[name]}: not drawn ({skipped.get(name, 'no such file in plots/')}).")
             continue
-        png = path.read_bytes()
-        size = png_size(png)
-        if size is None:
-            notes.append(f"{TITLES[name]}: plots/{name} is not a PNG file; left out.")
+        embedded = embed_png(path)
+        if isinstance(embedded, str):
+            notes.append(f"{TITLES[name]}: plots/{name} is {embedded}.")
             continue
-        shown.append(Figure(name, TITLES[name], CAPTIONS[name].format(**values), TITLES[name], data_uri(png), *size))
+        shown.append(Figure(name, TITLES[name], CAPTIONS[name].format(**values), TITLES[name], *embedded))
     return shown, notes
 
 
