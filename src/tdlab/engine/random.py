@@ -55,12 +55,15 @@ def env_seed(root_seed: int, seed_index: int, stream: int = STREAM_ENV_SEED) -> 
     return int(child_sequence(root_seed, seed_index, stream).generate_state(1, np.uint32)[0])
 
 
-@njit(cache=True)
+# The draws the kernel makes every step are marked ``forceinline`` (LLVM's ``alwaysinline``: unlike
+# numba's ``inline="always"`` the function is typed and compiled once, so inlining costs no compile
+# time).  Left to LLVM's cost model, ``choose`` and its draws stayed calls out of line in the kernel.
+@njit(cache=True, forceinline=True)
 def _rotl(x, k):
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def next_u64(s):
     """Advance the xoshiro256** state ``s`` (uint64[4]) and return 64 random bits."""
     result = _rotl(s[1] * np.uint64(5), 7) * np.uint64(9)
@@ -74,13 +77,13 @@ def next_u64(s):
     return result
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def uniform(s):
     """A float64 uniform on [0, 1) with 53 random bits."""
     return float(next_u64(s) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def integer(s, n):
     """A uniform integer in ``[0, n)``."""
     k = int(uniform(s) * n)

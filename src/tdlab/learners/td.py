@@ -100,7 +100,9 @@ def visit_step_size(visits, action, state_index, power):
     return n ** -power
 
 
-@njit(cache=True)
+# The action choices below run every step of the kernel: ``forceinline`` (LLVM's ``alwaysinline``, no
+# compile-time cost, see :mod:`tdlab.engine.random`) puts them in the kernel's loop instead of calls.
+@njit(cache=True, forceinline=True)
 def greedy_first(q):
     """The greedy action of a trained agent: ``argmax_a q(a)``, the lowest index among equal values.
 
@@ -121,7 +123,7 @@ def greedy_first(q):
     return best_a
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def greedy(q, rng):
     """An action of largest ``q``; ties are broken uniformly at random (the behaviour policy's greedy step).
 
@@ -152,7 +154,7 @@ def greedy(q, rng):
     return best_a
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def epsilon_greedy(q, epsilon, rng):
     """With probability ε a uniformly random action, otherwise :func:`greedy`."""
     if epsilon > 0.0 and uniform(rng) < epsilon:
@@ -160,7 +162,7 @@ def epsilon_greedy(q, epsilon, rng):
     return greedy(q, rng)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def choose(q, epsilon, training, rng):
     """The action an agent takes: ε-greedy while training, :func:`greedy_first` when evaluated."""
     if training:
