@@ -45,7 +45,7 @@ def test_a_study_chooses_scaling_learner_and_rule_parts_by_its_keys():
 def test_the_assembled_module_binds_each_contract_name_to_one_part_and_holds_no_kind_dispatch():
     agents, _ = agents_of("mountaincar", seeds=1, episodes=2)
     parts = parts_of(agents[0], "MountainCar-v0")
-    text = source(parts, n_stats=2)
+    text = source(parts, n_stats=2, n_actions=agents[0].w.shape[0], obs_dim=agents[0].obs_dim)
     for part in parts.roles:
         for name in CONTRACT[part.role]:
             assert f"from {part.module} import {part.binding(name)} as {name}\n" in text
@@ -53,13 +53,14 @@ def test_the_assembled_module_binds_each_contract_name_to_one_part_and_holds_no_
     for word in ("kind ==", "env_kind", "feat_kind", "learner_kind", "rule =="):
         assert word not in loop.replace("alpha_kind", "")
     assert "N_STATS = 2" in text
+    assert "N_ACTIONS = 3" in text and "OBS_DIM = 2" in text  # MountainCar's, constants of the kernel
 
 
 def test_the_python_path_calls_the_kernels_own_parts():
     agents, _ = agents_of("mountaincar-linear", seeds=1, episodes=2)
     agent = agents[0]
     parts = parts_of(agent, "MountainCar-v0")
-    kernel = kernel_module(parts, len(COMPILED_ENVS["MountainCar-v0"].stats))
+    kernel = kernel_module(parts, len(COMPILED_ENVS["MountainCar-v0"].stats), agent.w.shape[0], agent.obs_dim)
     featurize = Featurizer(agent)
     assert featurize._encode is kernel.encode
     assert featurize._scale is kernel.scale_obs
@@ -82,12 +83,13 @@ def test_the_python_paths_step_binds_the_kernels_rule_and_learner_functions(lear
     agents, _ = build_agents(configurations, "compiled")
     parts = parts_of(agents[0], "CliffWalking-v1")
     assert parts.rule.name == rule
-    kernel = kernel_module(parts, len(COMPILED_ENVS["CliffWalking-v1"].stats))
+    kernel = kernel_module(parts, len(COMPILED_ENVS["CliffWalking-v1"].stats), agents[0].w.shape[0],
+                           agents[0].obs_dim)
     step = step_module(parts.learner, parts.rule)
     for name in ("learn", "rule_values", "episode_start", "values", "value", "update", "trace_visit",
                  "trace_update", "trace_dutch", "trace_clear"):
         assert getattr(step, name) is getattr(kernel, name)
-    text = source(parts, 0)
+    text = source(parts, 0, agents[0].w.shape[0], agents[0].obs_dim)
     assert f"from {parts.rule.module} import learn as learn\n" in text
     assert f"from {parts.rule.module} import rule_scratch as rule_scratch\n" in text
 
@@ -95,10 +97,10 @@ def test_the_python_paths_step_binds_the_kernels_rule_and_learner_functions(lear
 def test_a_kernel_module_is_written_once_and_reused(tmp_path):
     agents, _ = agents_of("cartpole-exploration", seeds=1, episodes=2)
     parts = parts_of(agents[0], "CartPole-v0")
-    first = kernel_module(parts, 0)
+    first = kernel_module(parts, 0, 2, 4)
     path = first.__file__
     stamp = __import__("os").stat(path).st_mtime_ns
-    assert kernel_module(parts, 0) is first
+    assert kernel_module(parts, 0, 2, 4) is first
     assert __import__("os").stat(path).st_mtime_ns == stamp
 
 

@@ -44,15 +44,20 @@ def _bindings(part: Part) -> list[str]:
     return [f"from {part.module} import {part.binding(name)} as {name}" for name in names]
 
 
-def source(parts: PartSet, n_stats: int) -> str:
-    """The text of the assembled module for ``parts`` (an environment with ``n_stats`` statistics)."""
+def source(parts: PartSet, n_stats: int, n_actions: int, obs_dim: int) -> str:
+    """The text of the assembled module for ``parts`` (an environment with ``n_stats`` statistics).
+
+    ``n_actions`` and ``obs_dim`` are constants of the module: the kernel runs agents with that
+    many actions and that observation size only (it refuses others), and its loops over actions
+    and observation dimensions compile with a known trip count.
+    """
     loop = LOOP_SOURCE.read_text()
     body = loop[loop.index(LOOP_MARKER):]
     lines = [f'"""tdlab kernel {parts.key}: assembled by tdlab.engine.assemble from tdlab/engine/loop.py; '
              'do not edit."""', "", "from numba import njit", ""]
     for part in parts.roles:
         lines += _bindings(part)
-    lines += ["", f"N_STATS = {int(n_stats)}"]
+    lines += ["", f"N_STATS = {int(n_stats)}", f"N_ACTIONS = {int(n_actions)}", f"OBS_DIM = {int(obs_dim)}"]
     text = "\n".join(lines) + "\n"
     for part in (parts.scale, parts.encoder, parts.learner, parts.rule):
         text += _views(part.role, part.n_arrays)
@@ -119,9 +124,13 @@ def _write_once(path: Path, text: str) -> None:
         temporary.unlink()
 
 
-def kernel_module(parts: PartSet, n_stats: int) -> ModuleType:
-    """The assembled kernel module of ``parts`` (its ``run_population``), written and imported once per process."""
-    return _load(f"tdlab_kernel_{parts.key.replace('-', '_')}", source(parts, n_stats))
+def kernel_module(parts: PartSet, n_stats: int, n_actions: int, obs_dim: int) -> ModuleType:
+    """The assembled kernel module of ``parts`` for agents of ``n_actions`` actions and observations of ``obs_dim``.
+
+    Written and imported once per process (its ``run_population``).
+    """
+    key = f"{parts.key.replace('-', '_')}_a{int(n_actions)}_o{int(obs_dim)}"
+    return _load(f"tdlab_kernel_{key}", source(parts, n_stats, n_actions, obs_dim))
 
 
 def _load(stem: str, text: str) -> ModuleType:

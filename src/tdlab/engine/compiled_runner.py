@@ -58,7 +58,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     studies = [a.study for a in agents]
     n = len(agents)
     parts = parts_of(agents[0], studies[0].env.id)
-    kernel = kernel_module(parts, len(env.stats))
+    kernel = kernel_module(parts, len(env.stats), agents[0].w.shape[0], agents[0].obs_dim)
     n_train = np.array([s.episodes for s in studies], dtype=np.int64)
     every = np.array([s.evaluation_schedule[0] for s in studies], dtype=np.int64)
     n_eval = np.array([s.evaluation_schedule[1] for s in studies], dtype=np.int64)

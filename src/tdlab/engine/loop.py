@@ -68,6 +68,8 @@ from tdlab.learners.tabular import (  # noqa: F401
 )
 
 N_STATS = 0
+N_ACTIONS = 2
+OBS_DIM = 4
 
 
 @njit(cache=True, inline="always")
@@ -163,6 +165,14 @@ def run_population(
     costs no atomic increment and decrement of its count in the loop (they
     were a third of a tabular step's time).
     """
+    # The kernel is assembled for one number of actions and one observation size (see
+    # :func:`tdlab.engine.assemble.source`).  Past this check LLVM knows the arrays' lengths are those
+    # constants, so every part's loop over the actions or the observation has a known trip count (it
+    # unrolls: a step of a two-action table reads two values, instead of a vectorised loop's checks).
+    if w_all.shape[1] != N_ACTIONS or q.shape[0] != N_ACTIONS or q_next.shape[0] != N_ACTIONS:
+        raise ValueError("run_population: the kernel was assembled for another number of actions")
+    if obs.shape[0] != OBS_DIM or S.shape[0] != OBS_DIM or obs_dim != OBS_DIM:
+        raise ValueError("run_population: the kernel was assembled for another observation size")
     for k_agent in range(block.shape[0]):
         agent = block[k_agent]
         if diverged_at[agent] >= 0:
