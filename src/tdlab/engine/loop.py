@@ -194,7 +194,6 @@ def run_population(
         ret, disc_ret, length = ret_all[agent], disc_ret_all[agent], length_all[agent]
         eps_out, stats_out = eps_out_all[agent], stats_out_all[agent]
         x, x_next = x_all[agent], x_next_all[agent]
-        n_actions = w.shape[0]
         by_visits = alpha_kind == VISITS
         diverged = -1
         for e in range(ep_start, ep_stop_agent):
@@ -240,8 +239,7 @@ def run_population(
                     break
                 if WRITES_X:
                     x, x_next = x_next, x
-                for b in range(n_actions):
-                    q[b] = q_next[b]
+                q, q_next = q_next, q  # q(S′, ·) becomes q(S, ·); rule_values rewrites q_next before it is read
                 phi = phi_next
                 if not (training and CHOOSES_NEXT_FIRST):
                     a_next = choose(q, epsilon, training, stream)
