@@ -10,6 +10,7 @@ run), and a :class:`Checkpoint` can copy the state out between two chunks.
 from __future__ import annotations
 
 import time
+from concurrent.futures import wait
 from contextlib import AbstractContextManager
 from typing import Callable, Protocol
 
@@ -19,7 +20,7 @@ import numpy as np
 from tdlab.engine.agents import Agent, EpisodeLog
 from tdlab.engine.assemble import kernel_module
 from tdlab.engine.episodes import engine_index
-from tdlab.engine.kernel import run_blocks, thread_blocks
+from tdlab.engine.kernel import join, queue_order, start, thread_count
 from tdlab.engine.parts import gather, parts_of, stack
 from tdlab.envs.compiled import CompiledEnv
 from tdlab.exploration import schedules
@@ -85,31 +86,52 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     total = int(n_total.max())
     diverged_at = log.diverged_at[rows].copy()
     step = max(1, -(-total // chunks))
-    blocks = thread_blocks(n, numba.get_num_threads())
-    # Each thread's working arrays, made once (numpy) and lent to its agents in turn by the kernel.
-    works = [(block, kernel.work_arrays(w, encoder_arrays, obs_dim, block, rng)) for block in blocks]
+    n_threads = thread_count(n, numba.get_num_threads())
+    # Every agent's learner inputs, and each thread's working arrays (lent by the kernel to the agents the
+    # thread claims), made once (numpy).  The threads claim agents from one queue: ``order``, dearest first.
+    x_all, x_next_all = kernel.input_arrays(w, encoder_arrays, obs_dim)
+    works = [kernel.work_arrays(w, obs_dim, rng) for _ in range(n_threads)]
+    queue = {"order": np.arange(n, dtype=np.int64), "next": np.zeros(1, dtype=np.int64)}
     n_stats = len(env.stats)
 
-    def run_chunk(start: int, stop: int) -> int:
-        """Run episodes ``[start, stop)`` into a window of records, hand it to the log; return its agent-steps."""
-        width = stop - start
-        ret = np.full((n, width), np.nan)
-        disc_ret = np.full((n, width), np.nan)
-        length = np.zeros((n, width), dtype=np.int64)
-        eps_out = np.full((n, width), np.nan)
-        stats_out = np.full((n, width, n_stats), np.nan)
-        run_blocks(works, lambda work: kernel.run_population(
-            start, stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
+    def launch(start_at: int, stop: int) -> tuple[tuple, list]:
+        """Start episodes ``[start_at, stop)`` on the threads; return the chunk's record window and the threads."""
+        width = stop - start_at
+        window = (np.full((n, width), np.nan), np.full((n, width), np.nan), np.zeros((n, width), dtype=np.int64),
+                  np.full((n, width), np.nan), np.full((n, width, n_stats), np.nan))
+        ret, disc_ret, length, eps_out, stats_out = window
+        order, next_agent = queue["order"], queue["next"]
+        next_agent[0] = 0
+        threads = start(n_threads, lambda t: kernel.run_population(
+            start_at, stop, n_train, every, n_eval, max_steps, env_params, obs_dim,
             scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w,
             gamma, alpha_kind, alpha_params, eps_kind, eps_params, truncation_ends,
-            rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, work[0], n_total, *work[1],
+            rng, eval_rng, ret, disc_ret, length, eps_out, stats_out, diverged_at, order, next_agent, n_total,
+            x_all, x_next_all, *works[t],
         ))  # fmt: skip
-        if width == 0:
+        return window, threads
+
+    def finish(threads: list) -> None:
+        """Wait for the chunk's threads (also when this thread is interrupted: they write the agents' arrays)."""
+        try:
+            join(threads)
+        except BaseException:
+            wait(threads)
+            raise
+
+    def record(start_at: int, stop: int, window: tuple) -> int:
+        """Hand a finished chunk's window to the log, report progress; return its agent-steps."""
+        ret, disc_ret, length, eps_out, stats_out = window
+        if stop == start_at:
             return 0
         # An episode that did not run (an agent that ended or diverged) stays NaN in the window.
-        log.add_block(rows, start, ret, disc_ret, length, eps_out,
+        log.add_block(rows, start_at, ret, disc_ret, length, eps_out,
                       {name: stats_out[:, :, j] for j, name in enumerate(env.stats)})
-        return int(length.sum())
+        chunk_steps = int(length.sum())
+        if progress is not None:
+            finished = np.clip(np.minimum(stop, n_total) - start_at, 0, None)
+            progress(int(finished.sum()), chunk_steps)
+        return chunk_steps
 
     def store() -> None:
         """Record where the group stands (its arrays are the agents' own: nothing to copy)."""
@@ -121,9 +143,9 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     started = time.perf_counter()
     if compile_lock is not None:
         with compile_lock():
-            run_chunk(first_episode, first_episode)
+            finish(launch(first_episode, first_episode)[1])
     else:
-        run_chunk(first_episode, first_episode)
+        finish(launch(first_episode, first_episode)[1])
     log.compile_seconds += time.perf_counter() - started
     if progress is not None:
         progress(0, 0)
@@ -135,19 +157,30 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     bounds = sorted({e for e in range(0, total, step) if e > first_episode}
                     | {e for e in due if first_episode < e < total} | {first_episode, total})
     steps = 0
-    for start, stop in zip(bounds[:-1], bounds[1:]):
-        if start in due:
+    # Pipelined: while the threads run a chunk, this thread hands the last chunk's records to the log
+    # (the log's work would otherwise leave every core but one idle between chunks).  A checkpoint
+    # first records the chunk just run, so what it keeps is whole.
+    pending = None
+    for start_at, stop in zip(bounds[:-1], bounds[1:]):
+        if start_at in due:
             for k, agent in enumerate(agents):
-                if start in due_at[k]:
-                    agent.take_snapshots(due_at[k][start], w[k])
-        chunk_steps = run_chunk(start, stop)
-        steps += chunk_steps
-        if progress is not None:
-            finished = np.clip(np.minimum(stop, n_total) - start, 0, None)
-            progress(int(finished.sum()), chunk_steps)
+                if start_at in due_at[k]:
+                    agent.take_snapshots(due_at[k][start_at], w[k])
+        window, threads = launch(start_at, stop)
+        try:
+            if pending is not None:
+                steps += record(*pending)
+        finally:
+            finish(threads)
+        pending = (start_at, stop, window)
+        queue["order"] = queue_order(window[2].sum(axis=1))  # the next chunk's dearest agents first
         if checkpoint is not None and stop < total and checkpoint.due():
+            steps += record(*pending)
+            pending = None
             store()
             checkpoint.save(stop)
+    if pending is not None:
+        steps += record(*pending)
     store()
     for agent in agents:
         agent.take_snapshots(agent.study.episodes)  # a study without test episodes: "end" is after the last chunk

@@ -3,54 +3,53 @@
 The kernel itself is assembled per study from compiled parts
 (:mod:`tdlab.engine.parts`, :mod:`tdlab.engine.assemble`, the loop in
 :mod:`tdlab.engine.loop`); this module keeps what every assembled kernel
-shares on the Python side.
+shares on the Python side: a kept pool of threads, each running one call of
+the ``nogil`` kernel at once.  The calls share one queue of agents (each
+claims the next agent when it finishes one: :mod:`tdlab.engine.atomics`), so
+agents of unequal cost keep every thread busy.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Callable
 
 import numpy as np
 
-
-def thread_blocks(n_agents: int, n_threads: int) -> list[np.ndarray]:
-    """Each thread's agents: ``t, t+T, t+2T, …`` for block ``t`` (no agent in two blocks, none left out).
-
-    Interleaved, not contiguous: agents are configuration-major, and
-    configurations differ in cost (a learner that balances the pole runs 10×
-    longer episodes); a contiguous split would give one thread the cheap
-    configurations and another the dear ones.
-
-    The kernel's ``run_population`` runs one block; the caller runs the blocks
-    on ``n_threads`` threads at once (:func:`run_blocks`).  Empty blocks (more
-    threads than agents) are dropped.
-    """
-    n_threads = max(1, min(n_threads, n_agents))
-    return [np.arange(t, n_agents, n_threads, dtype=np.int64) for t in range(n_threads)]
-
-
 _POOL: dict[int, ThreadPoolExecutor] = {}
 
 
-def run_blocks(blocks: list, run: Callable[[object], None]) -> None:
-    """``run(block)`` for every block (or block and its working arrays), at once on threads (the last in this one).
+def thread_count(n_agents: int, n_threads: int) -> int:
+    """Threads worth starting for ``n_agents`` (no more threads than agents, at least one)."""
+    return max(1, min(n_threads, n_agents))
 
-    ``run`` calls a ``nogil`` kernel, so the threads run in parallel; the pool
-    of threads is made once per size and kept.  An error in any block is raised
-    here after every block has ended.
+
+def queue_order(cost: np.ndarray) -> np.ndarray:
+    """The order in which the threads claim the agents: the dearest first (by ``cost``, e.g. last chunk's steps).
+
+    With the dearest agents first the last ones claimed are the cheapest, so
+    the threads end a chunk close together (the longest-processing-time rule).
+    Stable, so equal costs keep the agents' order.  The order never changes a
+    result, only which thread runs an agent.
     """
-    if len(blocks) == 1:
-        run(blocks[0])
-        return
-    pool = _POOL.get(len(blocks) - 1)
+    return np.argsort(-np.asarray(cost), kind="stable").astype(np.int64)
+
+
+def start(n_threads: int, run: Callable[[int], None]) -> list[Future]:
+    """``run(t)`` for ``t`` in ``range(n_threads)``, each on a thread of a kept pool; returns at once.
+
+    ``run`` calls a ``nogil`` kernel, so the calls run in parallel while this
+    thread does other work (the records of the last chunk); :func:`join` waits.
+    """
+    pool = _POOL.get(n_threads)
     if pool is None:
-        pool = _POOL[len(blocks) - 1] = ThreadPoolExecutor(len(blocks) - 1, thread_name_prefix="tdlab-kernel")
-    futures = [pool.submit(run, block) for block in blocks[:-1]]
-    try:
-        run(blocks[-1])
-    finally:
-        for future in futures:
-            future.exception()  # wait for every block before anything is raised
+        pool = _POOL[n_threads] = ThreadPoolExecutor(n_threads, thread_name_prefix="tdlab-kernel")
+    return [pool.submit(run, t) for t in range(n_threads)]
+
+
+def join(futures: list[Future]) -> None:
+    """Wait for every call of :func:`start`, then raise the first error any of them raised."""
+    for future in futures:
+        future.exception()  # wait for every thread before anything is raised
     for future in futures:
         future.result()

@@ -97,40 +97,44 @@ def rule_views(arrays, i):
 import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402,F811
 
+from tdlab.engine.atomics import claim  # noqa: E402
 from tdlab.engine.episodes import EVAL, TRAIN, episode_slot  # noqa: E402
 from tdlab.envs.compiled import MAX_STATE_DIM  # noqa: E402
 from tdlab.exploration.schedules import VISITS, epsilon_at  # noqa: E402
 from tdlab.learners.td import choose, epsilon_greedy  # noqa: E402
 
 
-def work_arrays(w, encoder_arrays, obs_dim, block, rng):
-    """The arrays the kernel works in for the agents of ``block`` (one thread's), made once per run (numpy).
+def input_arrays(w, encoder_arrays, obs_dim):
+    """Every agent's learner inputs ``x`` and ``x_next``: rows of two arrays, made once per run (numpy).
 
-    The learner's inputs ``x`` and ``x_next`` are each agent's (the encoder's
-    ``make_input``; rows of one array, padded to the longest: tilings may
-    differ between agents, and ``encode`` reads only its own part).  The rest
-    (the environment's state, the observation, s, q, the statistics, the
-    rule's scratch, the traces, and an agent's private copies of its random
-    streams) have the kernel's shape and are lent to the block's agents in
-    turn: every episode writes them before reading them (``env_reset``,
-    ``scale_obs``, ``rule_values``, ``env_stats_reset``, and the rule's
-    ``episode_start``, which resets its scratch and the traces).  Plain numpy,
-    as the parts' allocators: compiled, each cost a numba compilation per
-    kernel.
+    Each row is the encoder's ``make_input`` for that agent, padded to the
+    longest (tilings may differ between agents, and ``encode`` reads only its
+    own part).  Shared by the threads: a row is used by the thread running its
+    agent only.
     """
-    first = w[block[0]]
-    mine = set(block.tolist())
-    inputs = [make_input(w[i], tuple(a[i] for a in encoder_arrays), obs_dim) if i in mine else None
-              for i in range(w.shape[0])]
-    chosen = [x for x in inputs if x is not None]
-    longest = max(x.shape[0] for x in chosen)
-    x_all = np.zeros((w.shape[0], longest), dtype=chosen[0].dtype)
+    inputs = [make_input(w[i], tuple(a[i] for a in encoder_arrays), obs_dim) for i in range(w.shape[0])]
+    longest = max(x.shape[0] for x in inputs)
+    x_all = np.zeros((w.shape[0], longest), dtype=inputs[0].dtype)
     for i, x in enumerate(inputs):
-        if x is not None:
-            x_all[i, :x.shape[0]] = x
-            x_all[i, x.shape[0]:] = x[0] if x.shape[0] else 0
+        x_all[i, :x.shape[0]] = x
+        x_all[i, x.shape[0]:] = x[0] if x.shape[0] else 0
+    return x_all, x_all.copy()
+
+
+def work_arrays(w, obs_dim, rng):
+    """One thread's working arrays, made once per run (numpy) and lent to the agents it runs, in turn.
+
+    The environment's state, the observation, s, q, the statistics, the
+    rule's scratch, the traces, and the running agent's private copies of its
+    random streams: every episode writes them before reading them
+    (``env_reset``, ``scale_obs``, ``rule_values``, ``env_stats_reset``, and
+    the rule's ``episode_start``, which resets its scratch and the traces).
+    Plain numpy, as the parts' allocators: compiled, each cost a numba
+    compilation per kernel.
+    """
+    first = w[0]
     n_actions = first.shape[0]
-    return (x_all, x_all.copy(), np.zeros(MAX_STATE_DIM), np.zeros(obs_dim), np.zeros(obs_dim), np.zeros(n_actions),
+    return (np.zeros(MAX_STATE_DIM), np.zeros(obs_dim), np.zeros(obs_dim), np.zeros(n_actions),
             np.zeros(n_actions), np.zeros(N_STATS), rule_scratch(n_actions), trace_new(first, USES_TRACES),
             np.zeros(rng.shape[1], dtype=rng.dtype), np.zeros(rng.shape[1], dtype=rng.dtype))
 
@@ -140,22 +144,24 @@ def run_population(
     ep_start, ep_stop, n_train_all, every_all, n_eval_all, max_steps_all, env_params_all, obs_dim,
     scale_arrays, encoder_arrays, learner_arrays, rule_arrays, w_all,
     gamma_all, alpha_kind_all, alpha_params_all, eps_kind_all, eps_params_all, truncation_ends_all,
-    rng_all, eval_rng_all, ret_all, disc_ret_all, length_all, eps_out_all, stats_out_all, diverged_at, block, n_total,
-    x_all, x_next_all, state, obs, S, q, q_next, stats, scratch, Z, rng, eval_rng,
+    rng_all, eval_rng_all, ret_all, disc_ret_all, length_all, eps_out_all, stats_out_all, diverged_at, order,
+    next_agent, n_total, x_all, x_next_all, state, obs, S, q, q_next, stats, scratch, Z, rng, eval_rng,
 ):  # fmt: skip
-    """Run episodes ``[ep_start, ep_stop)`` of the agents in ``block`` not yet diverged (arrays lead with the agent).
+    """Run episodes ``[ep_start, ep_stop)`` of the agents not yet diverged (arrays lead with the agent).
 
     The record arrays are the chunk's window: column ``j`` is episode
-    ``ep_start + j``.  ``block`` is one thread's share of the agents (see
-    :func:`tdlab.engine.kernel.thread_blocks`): the caller runs one call per
-    thread at once (compiled with ``nogil``, so the calls run in parallel), and
-    no two blocks share an agent, so each agent's rows are written by one
-    thread only.  ``n_total[i]`` is agent i's number of engine episodes.  The
-    arrays after ``n_total`` are the block's :func:`work_arrays`; ``rng`` and
-    ``eval_rng`` there are the private copies of the current agent's streams
-    (agents on other threads never write their cache lines).
+    ``ep_start + j``.  The caller runs one call per thread at once (compiled
+    with ``nogil``, so the calls run in parallel), each with its own
+    :func:`work_arrays` (the arrays after ``x_next_all``: ``rng`` and
+    ``eval_rng`` there are the private copies of the running agent's streams)
+    and all with the same queue: ``order`` lists the agents, and each call
+    claims the next unclaimed position of ``next_agent`` (an atomic counter,
+    :func:`tdlab.engine.atomics.claim`) until none is left, so no thread waits
+    while another still has several agents to run, and each agent's rows are
+    written by one thread only.  ``n_total[i]`` is agent i's number of engine
+    episodes; ``x_all``, ``x_next_all`` are :func:`input_arrays`.
 
-    The kernel is this one function: the loop over the block's agents around
+    The kernel is this one function: the loop over the claimed agents around
     each agent's loop over its episodes.  Apart, the agent's loop was a second
     compiled function whose code numba links into this one's and optimises a
     second time (seconds of compile time per kernel); called per agent from
@@ -173,8 +179,11 @@ def run_population(
         raise ValueError("run_population: the kernel was assembled for another number of actions")
     if obs.shape[0] != OBS_DIM or S.shape[0] != OBS_DIM or obs_dim != OBS_DIM:
         raise ValueError("run_population: the kernel was assembled for another observation size")
-    for k_agent in range(block.shape[0]):
-        agent = block[k_agent]
+    while True:
+        k_agent = claim(next_agent)
+        if k_agent >= order.shape[0]:
+            break
+        agent = order[k_agent]
         if diverged_at[agent] >= 0:
             continue
         ep_stop_agent = min(ep_stop, n_total[agent])
