@@ -47,16 +47,37 @@ def compute(obs, WT, b, activation, x):
     """Write ``x = f(W obs + b)`` in place; ``WT`` is ``W`` transposed (D × units), C-contiguous.
 
     The transposed layout lets the compiler vectorise over units; the sum over
-    observation dimensions runs in index order either way, so it is exact.
+    observation dimensions runs in index order, ``((b + W₀s₀) + W₁s₁) + …``,
+    rounded after every operation.  Up to four dimensions are added in one
+    pass over the units (the same operations in the same order as one pass per
+    dimension, but ``x`` is loaded and stored once instead of four times).
     ``activation`` is an ``ACTIVATION_CODE``.
     """
     obs_dim, n_units = WT.shape
-    for i in range(n_units):
-        x[i] = b[i]
-    for j in range(obs_dim):
+    j = 0
+    if obs_dim >= 4:
+        s0, s1, s2, s3 = obs[0], obs[1], obs[2], obs[3]
+        for i in range(n_units):
+            x[i] = (((b[i] + WT[0, i] * s0) + WT[1, i] * s1) + WT[2, i] * s2) + WT[3, i] * s3
+        j = 4
+    elif obs_dim >= 2:
+        s0, s1 = obs[0], obs[1]
+        for i in range(n_units):
+            x[i] = (b[i] + WT[0, i] * s0) + WT[1, i] * s1
+        j = 2
+    else:
+        for i in range(n_units):
+            x[i] = b[i]
+    while j + 4 <= obs_dim:
+        s0, s1, s2, s3 = obs[j], obs[j + 1], obs[j + 2], obs[j + 3]
+        for i in range(n_units):
+            x[i] = (((x[i] + WT[j, i] * s0) + WT[j + 1, i] * s1) + WT[j + 2, i] * s2) + WT[j + 3, i] * s3
+        j += 4
+    while j < obs_dim:
         s_j = obs[j]
         for i in range(n_units):
             x[i] += WT[j, i] * s_j
+        j += 1
     if activation == 0:
         for i in range(n_units):
             x[i] = vector_cos(x[i])

@@ -38,6 +38,9 @@ def vector_cos(x):
     z = r * r
     sin_r = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))))
     cos_r = 1.0 - 0.5 * z + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))))
-    quadrant = np.int64(k) & 3
-    value = cos_r if (quadrant & 1) == 0 else sin_r
-    return -value if (quadrant == 1 or quadrant == 2) else value
+    # k mod 4 in floating point (k is a whole number: k/4, its floor, 4·floor and the difference are
+    # exact), the quadrant ``np.int64(k) & 3`` was: AVX2 has no packed float64 → int64 conversion, so
+    # that one conversion ran element by element in the vectorised loop.
+    quadrant = k - 4.0 * np.floor(k * 0.25)
+    value = cos_r if (quadrant == 0.0 or quadrant == 2.0) else sin_r
+    return -value if (quadrant == 1.0 or quadrant == 2.0) else value
