@@ -15,7 +15,7 @@ EVAL = 1  # a greedy episode between training blocks (``evaluation``), without l
 TEST = 2  # a greedy episode after training, without learning
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)  # in the kernel's loop over episodes, not a call
 def episode_slot(e, n_train, every, n_eval):
     """Phase and training index of engine episode ``e``.
 

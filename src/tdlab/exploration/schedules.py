@@ -27,7 +27,7 @@ VISITS = 4  # α only: 1 / N(s, a)^ω, computed per update from the visit counts
 N_PARAMS = 3
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)  # in the kernel's loop over episodes, not a call
 def epsilon_at(kind, params, k):
     """The value at training episode ``k`` of a schedule given as ``(kind, params)`` (ε or α)."""
     if kind == CONSTANT:
