@@ -12,7 +12,7 @@ features, learner or rule.
 
 The names the loop calls, by role (the contracts are in :mod:`tdlab.engine.parts`; the
 allocators ``make_input``, ``trace_new`` and ``rule_scratch`` are plain numpy functions,
-called by :func:`work_arrays` before the kernel runs):
+called by :func:`input_arrays` and :func:`work_arrays` before the kernel runs):
 
 - environment: ``env_reset``, ``env_step``, ``env_stats_reset``,
   ``env_stats_update`` and the constant ``N_STATS``;
