@@ -11,6 +11,7 @@ agents of unequal cost keep every thread busy.
 
 from __future__ import annotations
 
+import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Callable
 
@@ -36,15 +37,27 @@ def queue_order(cost: np.ndarray) -> np.ndarray:
 
 
 def start(n_threads: int, run: Callable[[int], None]) -> list[Future]:
-    """``run(t)`` for ``t`` in ``range(n_threads)``, each on a thread of a kept pool; returns at once.
+    """``run(t)`` for ``t`` in ``range(n_threads)``, each on a thread of a kept pool; returns once all have begun.
 
     ``run`` calls a ``nogil`` kernel, so the calls run in parallel while this
     thread does other work (the records of the last chunk); :func:`join` waits.
+    This thread waits (without the GIL) until every call has begun: a thread
+    still waiting for the GIL while this one runs Python would start its
+    kernel only at Python's next switch of threads (up to 5 ms later).
     """
     pool = _POOL.get(n_threads)
     if pool is None:
         pool = _POOL[n_threads] = ThreadPoolExecutor(n_threads, thread_name_prefix="tdlab-kernel")
-    return [pool.submit(run, t) for t in range(n_threads)]
+    begun = [threading.Event() for _ in range(n_threads)]
+
+    def call(t: int) -> None:
+        begun[t].set()
+        run(t)
+
+    futures = [pool.submit(call, t) for t in range(n_threads)]
+    for event in begun:
+        event.wait()
+    return futures
 
 
 def join(futures: list[Future]) -> None:
