@@ -2,6 +2,7 @@
 
     tdlab presets                         list the bundled studies
     tdlab run STUDY --out DIR [options]   run a preset or a YAML study
+    tdlab tune STUDY --trials N --out DIR tune its search parameters with Optuna, in batches
     tdlab plot DIR                        redraw a run folder's figures
     tdlab render DIR --agent K --out F    a GIF/MP4 of agent K's greedy episodes (or --window)
     tdlab export DIR --agent K --out F    agent K's greedy policy as JSON, for tdlab/runtime.py
@@ -15,7 +16,6 @@ nothing written.
 
 from __future__ import annotations
 
-import math
 import sys
 from contextlib import ExitStack
 from pathlib import Path
@@ -24,7 +24,6 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from tdlab.errors import RunFailed, UserError
@@ -90,41 +89,19 @@ def presets() -> None:
         out.print(f"{name.ljust(column)}{text}", markup=False, highlight=False, soft_wrap=True)
 
 
-def _format(mean: float, low: float | None = None, high: float | None = None) -> str:
-    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
-        return "—"
-    if low is None:
-        return f"{mean:.2f}"
-    return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
-
-
 def print_summary(summary) -> None:
-    """The end-of-run table: final return with 95% CI, IQM, test return, divergences."""
+    """The end-of-run table (:func:`tdlab.results.final_table.final_table`): final return with 95% CI, IQM, test return, divergences."""
+    from tdlab.results.final_table import final_table
+
+    headers, rows = final_table(summary)
     table = Table(title="final performance per configuration (over seeds)", header_style="bold")
-    table.add_column("configuration", overflow="fold", min_width=24)
-    table.add_column("seeds", justify="right")
-    table.add_column("return, last 10% (mean [95% CI])", justify="right")
-    table.add_column("IQM", justify="right")
-    has_test = "test_return_mean" in summary.columns
-    if has_test:
-        table.add_column("greedy test return", justify="right")
-    has_success = "train_success_rate" in summary.columns
-    if has_success:
-        table.add_column("success train / test", justify="right")
-    table.add_column("diverged", justify="right")
-    for _, row in summary.iterrows():
-        cells = [escape(printable(row["label"])), str(row["seeds"]),  # user text: no markup, no control codes
-                 _format(row["final_return_mean"], row["final_return_ci_low"], row["final_return_ci_high"]),
-                 _format(row["final_return_iqm"])]
-        if has_test:
-            cells.append(_format(row["test_return_mean"], row["test_return_ci_low"], row["test_return_ci_high"]))
-        if has_success:
-            test_rate = row.get("test_success_rate_mean", float("nan"))
-            train_rate = row["train_success_rate"]
-            cells.append(("—" if math.isnan(train_rate) else f"{train_rate:.1%}") + " / "
-                         + ("—" if math.isnan(test_rate) else f"{test_rate:.1%}"))
-        cells.append(f"[red]{row['diverged']}[/]" if row["diverged"] else "0")
-        table.add_row(*cells)
+    table.add_column(headers[0], overflow="fold", min_width=24)
+    for header in headers[1:]:
+        table.add_column(header, justify="right")
+    for cells in rows:
+        label, *numbers, diverged = cells
+        table.add_row(escape(printable(label)), *numbers,  # user text: no markup, no control codes
+                      f"[red]{diverged}[/]" if diverged != "0" else "0")
     # Piped (CI logs, `| tee`): no terminal width to fit, so keep every column whole.
     if out.is_terminal:
         out.print(table)
@@ -205,11 +182,9 @@ def run(
                   f"{', on Ray' if options.kind == 'ray' else ''})"
                   + (f"; {prepared.budget.describe()}" if prepared.budget is not None else ""))
     from tdlab.executors.clock import SimulationClock
+    from tdlab.progress_bar import RunProgress
 
     clock = SimulationClock()  # run.json's simulation seconds: the bar shows the same clock's reading
-    steps = [0]
-    columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("episodes"), TextColumn("{task.fields[seconds]}"), TextColumn("{task.fields[rate]}")]
     from tdlab.api import write_run_folder
     from tdlab.errors import FiguresFailed, WorkKept
     from tdlab.stopping import Terminated, sigterm_interrupts
@@ -219,28 +194,11 @@ def run(
     signals = ExitStack()
     signals.enter_context(sigterm_interrupts())  # SIGTERM unwinds like Ctrl-C until the folder is written
     try:
-        with Progress(*columns, console=console, transient=False) as bar:
-            task = bar.add_task("training", total=prepared.total_episodes, seconds="", rate="")
-
-            def show_figures(seconds: float, rate: float, advance: int = 0) -> None:
-                """The bar's figures, as the summary line words them: this run's steps over simulation seconds."""
-                bar.update(task, advance=advance, seconds=f"{seconds:.1f} s of simulation",
-                           rate=f"{rate:,.0f} agent-steps/s")
-
-            def progress(done: int, new_steps: int) -> None:
-                # Steps this process simulates (a resume's restored episodes come with none), over
-                # the clock that leaves out compiling (and Ray's start-up): run.json's two figures.
-                steps[0] += new_steps
-                seconds = clock.seconds()
-                show_figures(seconds, steps[0] / seconds if seconds > 0 else 0.0, advance=done)
-
-            def status(text: str) -> None:
-                bar.update(task, description=f"training ({text})")
-
-            results = execute(prepared, progress, executor=options, out=target, resume=resume, status=status,
+        with RunProgress(prepared.total_episodes, clock, console, jupyter=False) as bar:
+            results = execute(prepared, bar.progress, executor=options, out=target, resume=resume, status=bar.status,
                               clock=clock)
             # The bar's last word is the summary's figures (the same steps over the same seconds, from run.json).
-            show_figures(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
+            bar.finish(results.run["simulation_seconds"], results.run.get("agent_steps_per_second") or 0)
         phase[0] = "writing"
         with console.status("writing the run folder") as writing:
             def drawing() -> None:  # the data files are in place
@@ -345,6 +303,40 @@ def _mention_kept_work(target: Path) -> None:
 
 
 @app.command()
+def tune(
+    study: str = typer.Argument(..., help="A study YAML file (or preset) with a `search:` section (docs/tuning.md)."),
+    trials: int = typer.Option(..., "--trials", help="Trials to finish in all (a resumed tuning counts its earlier ones)."),
+    batch: int = typer.Option(16, "--batch", help="Trials run together as one population (trials × seeds agents)."),
+    out_dir: Path = typer.Option(..., "--out", "-o", help="The tuning folder to write (new or empty; --resume: the one to continue)."),
+    storage: Optional[str] = typer.Option(None, "--storage", help="Optuna storage URL (default: sqlite in --out; any "
+                                          "SQLAlchemy URL Optuna accepts, to share one study between machines)."),
+    objective: str = typer.Option("final_return_mean", "--objective", help="The summary column a trial is scored by "
+                                  "(e.g. final_return_iqm, final_return_ci_low, test_return_mean)."),
+    direction: Optional[str] = typer.Option(None, "--direction", help="maximize or minimize (default: the objective's)."),
+    sampler: str = typer.Option("tpe", "--sampler", help="tpe, cmaes, random or grid (Optuna's samplers)."),
+    pruner: str = typer.Option("none", "--pruner", help="none, median or halving: stop a trial whose evaluation "
+                               "rows fall behind, in the same run (the study needs evaluation:)."),
+    seed: int = typer.Option(0, "--seed", help="The sampler's seed (the agents' seeds are the study's)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the tuning kept in --out (and --storage): a stopped batch is drawn again."),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds (agents) per trial."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", help="Training episodes per agent."),
+    assignments: List[str] = typer.Option([], "--set", help="Override KEY=VALUE (dotted key, YAML value); repeatable."),
+    engine: str = typer.Option("auto", "--engine", help="auto, compiled or python."),
+    executor: str = typer.Option("local", "--executor", help="local (this process) or ray (each batch on the cluster)."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or ray://HOST:PORT."),
+    plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the tuning's figures into DIR/plots."),
+) -> None:
+    """Tune a study's `search:` parameters with Optuna: batches of trials, each batch one compiled population."""
+    from tdlab.tune.command import tune_command
+
+    tune_command(console, out, _fail, study=study, trials=trials, batch=batch, out_dir=out_dir, storage=storage,
+                 objective=objective, direction=direction, sampler=sampler, pruner=pruner, seed=seed, resume=resume,
+                 seeds=seeds,
+                 episodes=episodes, assignments=assignments, engine=engine, executor=executor, address=address,
+                 plots=plots)
+
+
+@app.command()
 def plot(directory: Path = typer.Argument(..., help="A run folder written by `tdlab run`.")) -> None:
     """Redraw every figure of a run folder from its files alone."""
     from tdlab.results import rundir
@@ -394,6 +386,7 @@ def render(
 
             video.video_format(out_file)
             check_out_file(out_file, tuple(video.FORMATS), "a video", force)
+            video.require_encoder(out_file)  # an .mp4 without the render extra: said before the agent loads
         if fps is not None:
             video.check_fps(fps, out_file)
         trained = load_agent(directory, agent)
@@ -478,7 +471,7 @@ def drive(ctx: typer.Context) -> None:
     standard library only); `tdlab drive --help` lists every option and exit
     status.  Guide: docs/robot-hardware.md.
     """
-    from tdlab.device.drive import main as drive_main
+    from tdlab.emulator.drive import main as drive_main
 
     raise typer.Exit(drive_main(list(ctx.args), prog="tdlab drive"))
 
@@ -538,7 +531,8 @@ def emulate_robot(
 
 @app.command()
 def report(
-    runs: List[Path] = typer.Argument(..., metavar="RUN", help="One or more run folders written by `tdlab run`."),
+    runs: List[Path] = typer.Argument(..., metavar="RUN", help="One or more run folders written by `tdlab run`, "
+                                      "or one tuning folder written by `tdlab tune`."),
     out_file: Path = typer.Option(..., "--out", "-o", help="HTML file to write (one self-contained page)."),
     curves: List[str] = typer.Option([], "--curve", help="A configuration whose learning curve is overlaid: LABEL, "
                                      "RUN:LABEL or #N; repeatable (default with several runs: the best of each)."),
@@ -553,9 +547,19 @@ def report(
     needs no network, reads on a phone and prints to PDF.
     """
     from tdlab.report import report as write_report
+    from tdlab.tune.folder import is_tune_folder
 
     try:
-        written = write_report(runs, out_file, force=force, curves=curves, title=title)
+        tunings = [r for r in runs if is_tune_folder(r)]
+        if tunings and (len(runs) > 1 or curves):
+            raise UserError(f"RUN {tunings[0]}: a tuning folder's report is a page of its own: give it alone, "
+                            "without --curve")
+        if tunings:
+            from tdlab.tune.report import write_tune_report
+
+            written = write_tune_report(runs[0], out_file, force=force, title=title)
+        else:
+            written = write_report(runs, out_file, force=force, curves=curves, title=title)
     except UserError as exc:
         _fail(str(exc))
         return

@@ -18,12 +18,11 @@ from tdlab.engine.compiled_runner import Progress
 from tdlab.engine.population import run_agents
 from tdlab.engine.python_runner import make_env
 from tdlab.engine.spaces import Spaces, check_features, kernel_spaces, uses_compiled  # noqa: F401  (light)
+from tdlab.envs import require_registered
 from tdlab.envs.compiled import COMPILED_ENVS
 from tdlab.envs.user_modules import import_env_modules
 from tdlab.errors import UserError
-from tdlab.experiment.precheck import require_registered
 from tdlab.features.discrete import discrete_index
-from tdlab.experiment.study import Configuration
 
 
 
@@ -48,8 +47,8 @@ def _spaces(study) -> tuple[int, int, int | None]:
     if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1:
         return int(obs_space.shape[0]), int(act_space.n), None
     raise UserError(f"env.id: {env_id} has a {obs_space} observation space; the python path takes a 1-D Box "
-                    "(features bins or random_units), or a Discrete, a Tuple of Discrete or a MultiDiscrete "
-                    "(features discrete: one table index)")
+                    "(features bins; random_units, polynomial, fourier, rbf or tiles), or a Discrete, a Tuple of "
+                    "Discrete or a MultiDiscrete (features discrete: one table index)")
 
 
 def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
@@ -77,7 +76,7 @@ def configuration_spaces(study, engine: Engine = "auto") -> Spaces:
     return Spaces(on_kernel, obs_dim, n_actions, n_discrete, int(cap), len(spec.stats) if spec else 0)
 
 
-def build_agents(configurations: list[Configuration], engine: Engine = "auto",
+def build_agents(configurations: list, engine: Engine = "auto",
                  spaces: list[Spaces] | None = None) -> tuple[list[Agent], list[bool]]:
     """Every agent of the study (configuration-major), and whether each runs compiled.
 

@@ -40,10 +40,17 @@ class Checkpoint(Protocol):
         """Keep the state: every agent has run its episodes before ``next_episode``."""
 
 
+#: ``stopper(rows, start, stop, returns) -> mask``: after the chunk of engine episodes ``[start, stop)`` of the
+#: agents in log rows ``rows`` (``returns[i, j]``: row i's return in episode ``start + j``, NaN where none ran),
+#: which of these agents to end now (a pruned trial's: they run no further episode).
+Stopper = Callable[[np.ndarray, int, int, np.ndarray], np.ndarray]
+
+
 def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: np.ndarray,
                  progress: Progress | None = None, chunks: int = 50, first_episode: int = 0,
                  checkpoint: Checkpoint | None = None,
-                 compile_lock: Callable[[], AbstractContextManager] | None = None) -> None:
+                 compile_lock: Callable[[], AbstractContextManager] | None = None,
+                 stopper: Stopper | None = None) -> None:
     """Train and test ``agents`` (one kernel: see :func:`tdlab.engine.population.kernel_signature`) on ``env``.
 
     The agents start at episode ``first_episode`` from their own ``w`` and
@@ -55,6 +62,10 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     these array types, so that processes sharing a numba cache compile each
     kernel once.  The agents' ``w`` (and visit counts) are the rows of the one
     array the kernel updates (see :func:`tdlab.engine.parts.gather`).
+
+    ``stopper`` (if given) sees each chunk's returns and may end agents early
+    (see :data:`Stopper`): an agent it names runs no episode after the chunk,
+    and its episodes left are counted as done for ``progress``.
     """
     studies = [a.study for a in agents]
     n = len(agents)
@@ -93,6 +104,7 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     works = [kernel.work_arrays(w, obs_dim, rng) for _ in range(n_threads)]
     queue = {"order": np.arange(n, dtype=np.int64), "next": np.zeros(1, dtype=np.int64)}
     n_stats = len(env.stats)
+    stopped = [0]  # episodes of agents the stopper ended, not yet shown to progress
 
     def launch(start_at: int, stop: int) -> tuple[tuple, list]:
         """Start episodes ``[start_at, stop)`` on the threads; return the chunk's record window and the threads."""
@@ -127,10 +139,16 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
         # An episode that did not run (an agent that ended or diverged) stays NaN in the window.
         log.add_block(rows, start_at, ret, disc_ret, length, eps_out,
                       {name: stats_out[:, :, j] for j, name in enumerate(env.stats)})
+        if stopper is not None:
+            ending = np.asarray(stopper(rows, start_at, stop, ret), dtype=bool) & (n_total > stop)
+            if ending.any():
+                stopped[0] += int((n_total[ending] - stop).sum())  # episodes that will not run: counted as done
+                n_total[ending] = stop
         chunk_steps = int(length.sum())
         if progress is not None:
             finished = np.clip(np.minimum(stop, n_total) - start_at, 0, None)
-            progress(int(finished.sum()), chunk_steps)
+            progress(int(finished.sum()) + stopped[0], chunk_steps)
+            stopped[0] = 0
         return chunk_steps
 
     def store() -> None:
@@ -159,7 +177,8 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
     steps = 0
     # Pipelined: while the threads run a chunk, this thread hands the last chunk's records to the log
     # (the log's work would otherwise leave every core but one idle between chunks).  A checkpoint
-    # first records the chunk just run, so what it keeps is whole.
+    # first records the chunk just run, so what it keeps is whole; with a stopper every chunk is
+    # recorded (and its agents stopped) before the next starts.
     pending = None
     for start_at, stop in zip(bounds[:-1], bounds[1:]):
         if start_at in due:
@@ -174,9 +193,14 @@ def run_compiled(agents: list[Agent], env: CompiledEnv, log: EpisodeLog, rows: n
             finish(threads)
         pending = (start_at, stop, window)
         queue["order"] = queue_order(window[2].sum(axis=1))  # the next chunk's dearest agents first
-        if checkpoint is not None and stop < total and checkpoint.due():
+        if stopper is not None:
+            # The stopper decides from this chunk's returns which agents run the next one: not pipelined.
             steps += record(*pending)
             pending = None
+        if checkpoint is not None and stop < total and checkpoint.due():
+            if pending is not None:
+                steps += record(*pending)
+                pending = None
             store()
             checkpoint.save(stop)
     if pending is not None:

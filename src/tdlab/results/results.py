@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -13,8 +14,11 @@ import yaml
 from tdlab.errors import UserError
 from tdlab.excerpt import shorten
 from tdlab.reading import STUDY_LIMITS, read_yaml
-from tdlab.results import rundir
+from tdlab.results import display, rundir
 from tdlab.results.episodes_file import EpisodesFile
+
+#: A figure drawer: ``draw(results, plots_folder)`` (:func:`tdlab.plots.plot_results`).
+Drawer = Callable[["Results", Path], object]
 
 
 class Results:
@@ -106,9 +110,17 @@ class Results:
         return picked
 
     # ---------------------------------------------------------------- files
-    def save(self, directory: str | Path, force: bool = False, plots: bool = True, *,
+    def save(self, directory: str | Path, force: bool = False, plots: bool | Drawer | None = True, *,
              before_figures=None) -> Path:
-        """Write the run folder (its data atomically), then, unless ``plots=False``, its figures.
+        """Write the run folder (its data atomically), then its figures.
+
+        ``plots``: ``True`` (the default) draws every figure of the run
+        (:func:`tdlab.plots.plot_results`); a function draws with it, called as
+        ``plots(results, folder / "plots")``; ``False`` or ``None`` writes the
+        data alone.  The results sit below the figures in tdlab's layers
+        (``docs/design.md``), so the default drawer is the one tdlab's package
+        installs in :mod:`tdlab.results.display`; this layer draws nothing of
+        its own.
 
         The data files are staged and renamed into place first; the figures
         are drawn afterwards, from the folder's own files (as ``tdlab plot``
@@ -148,7 +160,7 @@ class Results:
             if plots:
                 if before_figures is not None:
                     before_figures()
-                self.draw_figures(folder)
+                self.draw_figures(folder, display.figure_drawer() if plots is True else plots)
         finally:
             # A small table is read at once (as Results.load does), so these results stay whole
             # if the folder is moved; a large one when asked for.
@@ -156,24 +168,38 @@ class Results:
                 self.episodes  # noqa: B018 - read now
         return folder
 
-    def draw_figures(self, directory: str | Path):
-        """Draw every figure into ``directory/plots`` of a written run folder (see :func:`tdlab.plots.plot_results`).
+    def draw_figures(self, directory: str | Path, draw: Drawer):
+        """Draw the figures into ``directory/plots`` of a written run folder with ``draw`` (as :meth:`save` does).
 
         Any failure (a plotting library's error, a full disk) removes the
         half-drawn ``plots/`` and raises :class:`~tdlab.errors.FiguresFailed`;
         an interrupt removes it too.  The data files are never touched.
         """
         from tdlab.errors import FiguresFailed
-        from tdlab.plots import plot_results
 
+        if not callable(draw):
+            raise TypeError(f"plots: the figure drawer, a function such as tdlab.plots.plot_results (got {draw!r})")
         folder = Path(directory) / rundir.PLOTS_DIR
         try:
-            return plot_results(self, folder)
+            return draw(self, folder)
         except BaseException as exc:
             shutil.rmtree(folder, ignore_errors=True)
             if isinstance(exc, (KeyboardInterrupt, SystemExit)):
                 raise
             raise FiguresFailed(Path(directory), f"{type(exc).__name__}: {shorten(str(exc), 100)}") from exc
+
+    # ---------------------------------------------------------------- display (Jupyter)
+    def _repr_html_(self) -> str:
+        """The HTML summary Jupyter shows for a cell ending in these results (:mod:`tdlab.notebook.results_view`).
+
+        The run's title, its size and seconds, the final table and the learning
+        curves.  The figure is drawn the first time the summary is shown and
+        kept on the object, so showing it again costs nothing.
+        """
+        return display.html(self)
+
+    def __repr__(self) -> str:
+        return display.text(self)
 
     @classmethod
     def load(cls, directory: str | Path, episodes: str = "auto") -> "Results":
