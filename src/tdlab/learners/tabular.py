@@ -20,7 +20,7 @@ from tdlab.learners import traces
 from tdlab.learners.td import tabular_update, visit_step_size
 
 
-@njit(cache=True, forceinline=True)  # every step: in the kernel's loop, not a call (see tdlab.engine.random)
+@njit(cache=True, forceinline=True)  # every step: in the kernel's loop, not a call (see tdlab.streams)
 def values(w, phi, L, q):
     for a in range(w.shape[0]):
         q[a] = w[a, phi]

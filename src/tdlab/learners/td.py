@@ -95,7 +95,7 @@ def visit_step_size(visits, action, state_index, power):
 
 
 # The action choices below run every step of the kernel: ``forceinline`` (LLVM's ``alwaysinline``, no
-# compile-time cost, see :mod:`tdlab.engine.random`) puts them in the kernel's loop instead of calls.
+# compile-time cost, see :mod:`tdlab.streams`) puts them in the kernel's loop instead of calls.
 @njit(cache=True, forceinline=True)
 def greedy_first(q):
     """The greedy action of a trained agent: ``argmax_a q(a)``, the lowest index among equal values.
