@@ -94,7 +94,9 @@ def visit_step_size(visits, action, state_index, power):
     return n ** -power
 
 
-@njit(cache=True)
+# The action choices below run every step of the kernel: ``forceinline`` (LLVM's ``alwaysinline``, no
+# compile-time cost, see :mod:`tdlab.streams`) puts them in the kernel's loop instead of calls.
+@njit(cache=True, forceinline=True)
 def greedy_first(q):
     """The greedy action of a trained agent: ``argmax_a q(a)``, the lowest index among equal values.
 
@@ -115,7 +117,7 @@ def greedy_first(q):
     return best_a
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def greedy(q, rng):
     """An action of largest ``q``; ties are broken uniformly at random (the behaviour policy's greedy step).
 
@@ -146,7 +148,7 @@ def greedy(q, rng):
     return best_a
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def epsilon_greedy(q, epsilon, rng):
     """With probability ε a uniformly random action, otherwise :func:`greedy`."""
     if epsilon > 0.0 and uniform(rng) < epsilon:
@@ -154,7 +156,7 @@ def epsilon_greedy(q, epsilon, rng):
     return greedy(q, rng)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def choose(q, epsilon, training, rng):
     """The action an agent takes: ε-greedy while training, :func:`greedy_first` when evaluated."""
     if training:
