@@ -194,3 +194,8 @@ print(json.dumps({"light": light, "cache": numba.config.CACHE_DIR,
         assert seen["registered"] and seen["run"]
         assert seen["cache"].startswith(str(tmp_path / "cache" / "tdlab" / "numba-"))
         assert seen["cache"].endswith(seen["fingerprint"])
+    # A folder the user chose holds the same keyed folder: a kernel of another tdlab source is never loaded.
+    done = subprocess.run([sys.executable, "-c", check, "numba-first"], capture_output=True, text=True, timeout=120,
+                          env={**env, "NUMBA_CACHE_DIR": str(tmp_path / "mine")})
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert seen["cache"].startswith(str(tmp_path / "mine" / "numba-")) and seen["cache"].endswith(seen["fingerprint"])

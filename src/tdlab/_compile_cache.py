@@ -4,8 +4,9 @@ numba's on-disk cache notices when a function's own file changes, but not when
 a function it calls (in another module) changes; a stale kernel would then run
 old code.  tdlab therefore keys the cache folder by a fingerprint of all of its
 source files: any change to tdlab compiles afresh into a new folder, and an
-unchanged install starts in seconds.  A ``NUMBA_CACHE_DIR`` set by the user is
-respected.
+unchanged install starts in seconds.  A ``NUMBA_CACHE_DIR`` set by the user
+is where that folder goes (in place of ``~/.cache/tdlab``): keyed there too,
+since a kernel cached by another tdlab source would otherwise load stale.
 
 This module runs on ``import tdlab``, before any tdlab module defines a kernel,
 but it does not import numba (half a second that ``tdlab --help`` must not
@@ -37,11 +38,10 @@ SOURCE_FINGERPRINT = source_fingerprint(Path(__file__).resolve().parent)
 
 
 def configure(numba) -> None:
-    """Point ``numba``'s cache at tdlab's folder for this numba and this source, unless the user chose one."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    numba.config.CACHE_DIR = str(base / "tdlab" / f"numba-{numba.__version__}-{SOURCE_FINGERPRINT}")
+    """Point ``numba``'s cache at tdlab's folder for this numba and this source (under ``NUMBA_CACHE_DIR`` if set)."""
+    chosen = os.environ.get("NUMBA_CACHE_DIR")
+    base = Path(chosen) if chosen else Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tdlab"
+    numba.config.CACHE_DIR = str(base / f"numba-{numba.__version__}-{SOURCE_FINGERPRINT}")
 
 
 when_imported("numba", configure)
