@@ -35,8 +35,8 @@ from run_folders import assert_same_run_folder
 #: equivalent; pyproject.toml, marker ``ci``).
 pytestmark = pytest.mark.ci
 
-#: Long enough (about two seconds of simulation) that checkpoints come well before the end.
-STUDY = dict(read_study("mountaincar"), episodes=6000, seeds=2, test_episodes=2, snapshots=[0, "half", "end"])
+#: Long enough (about two seconds of simulation since the engine of issue 23) that checkpoints come well before the end.
+STUDY = dict(read_study("mountaincar"), episodes=60_000, seeds=2, test_episodes=2, snapshots=[0, "half", "end"])
 
 
 @pytest.fixture(scope="module")
