@@ -180,7 +180,7 @@ def test_ctrl_c_on_the_command_line_keeps_the_work_and_resume_finishes_it(tmp_pa
     """A real SIGINT to `tdlab run`, then `tdlab run --resume`: the folder of the uninterrupted run."""
     study = tmp_path / "study.yaml"
     # About 2 s of simulation: the SIGINT comes right after the first kept piece (0.2 s), well before the end.
-    long_study = dict(tiny_tabular_study(), episodes=20_000)
+    long_study = dict(tiny_tabular_study(), episodes=40_000)
     study.write_text(yaml.safe_dump(long_study))
     out = tmp_path / "run"
     command = [sys.executable, "-m", "tdlab.cli", "run", str(study), "--out", str(out), "--no-plots"]
