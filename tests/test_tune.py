@@ -353,3 +353,33 @@ def test_pruning_needs_evaluation_rows_and_the_local_executor(tmp_path):
         tdlab.tune(cliff_study(evaluation={"every": 10, "episodes": 1}), trials=2, out=tmp_path / "b",
                    pruner="median", executor="ray")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+WITHOUT_TUNE_EXTRA = """
+import sys
+
+class TuneExtraNotInstalled:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("optuna", "cmaes"):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+sys.meta_path.insert(0, TuneExtraNotInstalled())
+import tdlab.cli
+sys.argv = ["tdlab"] + sys.argv[1:]
+tdlab.cli.main()
+"""
+
+
+def test_without_the_tune_extra_the_command_names_it_in_one_line_and_writes_nothing(tmp_path):
+    import subprocess
+    import sys
+
+    study = write(tmp_path / "study.yaml", cliff_study())
+    done = subprocess.run([sys.executable, "-c", WITHOUT_TUNE_EXTRA, "tune", str(study), "--trials", "2", "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=120,
+                          env={**__import__("os").environ, "COLUMNS": "300"})
+    assert done.returncode == 2, done.stderr[-1000:]
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "pip install 'tdlab[tune]'" in lines[0] and "Traceback" not in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.yaml"]

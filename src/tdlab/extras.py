@@ -19,7 +19,10 @@ from tdlab.errors import UserError
 #: The extras and the packages each adds to the core (pyproject.toml's optional-dependencies).
 EXTRAS = {
     "render": ("pygame", "imageio-ffmpeg"),
+    "tune": ("optuna", "cmaes"),
 }
+#: What the tune extra's packages are for.
+TUNING = "tdlab tune"
 #: What the render extra's packages are for, as the message of a missing one says it.
 DRAWING = "drawing an environment's frames (tdlab render, render_mode=...)"
 MP4 = "writing an .mp4"

@@ -64,8 +64,10 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
     with rundir.sole_writer(target, command=f"tdlab.tune(out={str(out)!r}) in {describe_command()}"):
         target = files.check_tune_target(target, resume)
         refuse_before_the_engine(settings.probes, engine)
+        from tdlab.tune.runner import open_study, require_optuna, tune_loop
+
+        require_optuna()  # a missing extra is said before anything is made
         from tdlab.tune.results import TuneRecorder
-        from tdlab.tune.runner import open_study, tune_loop
 
         target.mkdir(parents=True, exist_ok=True)
         url = storage or f"sqlite:///{(target / files.STORAGE_FILE).resolve()}"

@@ -147,12 +147,9 @@ def _probes(parameters: list[Parameter]) -> list[dict]:
 
 def require_optuna():
     """Optuna, or a one-line :class:`UserError` naming the extra that installs it."""
-    try:
-        import optuna
-    except ImportError:
-        raise UserError("tdlab tune needs Optuna, which the core install leaves out: pip install 'tdlab[tune]'") \
-            from None
-    return optuna
+    from tdlab.extras import TUNING, import_optional
+
+    return import_optional("optuna", "optuna", "tune", TUNING)
 
 
 def make_sampler(settings: TuneSettings):
@@ -167,10 +164,9 @@ def make_sampler(settings: TuneSettings):
         return optuna.samplers.RandomSampler(seed=settings.seed)
     if settings.sampler == "grid":
         return optuna.samplers.GridSampler({p.key: p.grid() for p in settings.parameters}, seed=settings.seed)
-    try:
-        import cmaes  # noqa: F401 - Optuna's CMA-ES sampler needs it
-    except ImportError:
-        raise UserError("--sampler cmaes: needs the cmaes package (pip install 'tdlab[tune]')") from None
+    from tdlab.extras import import_optional
+
+    import_optional("cmaes", "cmaes", "tune", "--sampler cmaes")  # Optuna's CMA-ES sampler needs it
     return optuna.samplers.CmaEsSampler(seed=settings.seed, warn_independent_sampling=False)
 
 
