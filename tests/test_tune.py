@@ -197,7 +197,7 @@ def test_a_storage_url_of_the_users_keeps_the_trials_there(tmp_path):
     # A second tuning of the same study into that storage must say --resume.
     with pytest.raises(UserError, match="--resume"):
         tdlab.tune(cliff_study(episodes=10), trials=2, out=tmp_path / "u", storage=f"sqlite:///{db}")
-    assert not (tmp_path / "u").exists() or not any((tmp_path / "u").iterdir())
+    assert not (tmp_path / "u").exists()
 
 
 def test_a_storage_password_is_not_written_to_tune_json():

@@ -69,9 +69,11 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
         require_optuna()  # a missing extra is said before anything is made
         from tdlab.tune.results import TuneRecorder
 
-        target.mkdir(parents=True, exist_ok=True)
+        if storage is None:  # the folder holds the SQLite file
+            target.mkdir(parents=True, exist_ok=True)
         url = storage or f"sqlite:///{(target / files.STORAGE_FILE).resolve()}"
-        optuna_study = open_study(settings, url, resume)
+        optuna_study = open_study(settings, url, resume)  # a user's storage is checked before the folder is made
+        target.mkdir(parents=True, exist_ok=True)
         recorder = TuneRecorder(settings, optuna_study, target, url, plots=plots)
         recorder.write(final=False)  # the folder says what it is from the start (and --resume finds it)
         tune_loop(settings, optuna_study, engine=engine, executor=options, progress=progress, on_batch=on_batch,
