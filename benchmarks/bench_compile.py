@@ -74,7 +74,7 @@ def measure(preset: str) -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         cache, out = Path(scratch) / "numba", Path(scratch) / "run"
         cold = run_once(preset, cache, out)
-        kernels = len(list((cache / "kernels").glob("tdlab_kernel_*.py")))
+        kernels = len(list(cache.glob("*/kernels/tdlab_kernel_*.py")))  # under the folder keyed by the source
         warm = run_once(preset, cache, out)
     return dict(preset=preset, kernels=kernels, compile_cpu_s=round(cold["cpu"] - warm["cpu"], 2),
                 cold_compile_s=round(cold["compile"], 2), cold_cpu_s=round(cold["cpu"], 2),

@@ -447,6 +447,9 @@ def test_ultrasonic_sensors_and_whiskers_on_mock_pins(mock_factory):
         assert sensors.read().faults[0].startswith("stale")
     finally:
         sensors.close()
+    # gpiozero's close() drops the trigger pin before it stops the thread that fills the readings' queue, which
+    # may read once more: that read is a failed one (ignored), not an AttributeError raised in the thread.
+    assert all(ray._read() is None for ray in sensors.rays)
 
 
 # ----------------------------------------------------------------------------- pose

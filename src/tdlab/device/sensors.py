@@ -162,6 +162,10 @@ def _timed_distance_sensor(DistanceSensor):
             super().__init__(*args, **kwargs)
 
         def _read(self):
+            if getattr(self, "_trigger", None) is None:
+                # Closed: gpiozero's close() drops the trigger pin before it stops the thread that fills the
+                # readings' queue, which may read once more; a failed read (None) is what that queue ignores.
+                return None
             value = super()._read()
             latest = self.tdlab_latest
             if value is None:
