@@ -383,3 +383,10 @@ def test_without_the_tune_extra_the_command_names_it_in_one_line_and_writes_noth
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "pip install 'tdlab[tune]'" in lines[0] and "Traceback" not in done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.yaml"]
+
+
+def test_progress_true_shows_one_bar_for_the_whole_tuning(tmp_path, capfd):
+    tdlab.tune(cliff_study(episodes=10), trials=4, batch=2, out=tmp_path / "t", plots=False, progress=True)
+    shown = " ".join(capfd.readouterr().err.split())
+    agent_episodes = 10 + 1  # training and test episodes of each of a trial's 3 agents
+    assert f"{4 * 3 * agent_episodes}/{4 * 3 * agent_episodes} episodes" in shown and "tuned" in shown

@@ -87,6 +87,13 @@ class RunProgress:
             self._bar.update(self._task, description=text)
         self._show()
 
+    def extend(self, episodes: int) -> None:
+        """``episodes`` more to run (a tuning adds each batch's as it starts)."""
+        with self._lock:
+            task = self._bar.tasks[0]
+            self._bar.update(self._task, total=(task.total or 0) + episodes)
+        self._show()
+
     def finish(self, seconds: float, rate: float) -> None:
         """The bar's last figures: the finished run's (run.json's simulation seconds and agent-steps per second)."""
         with self._lock:

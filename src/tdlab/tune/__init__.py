@@ -16,6 +16,7 @@ tuning starts.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable
 
@@ -26,7 +27,7 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
          objective: str = "final_return_mean", direction: str | None = None, sampler: str = "tpe", seed: int = 0,
          resume: bool = False, engine: str = "auto", executor: str = "local", address: str | None = None,
          shards: int | None = None, set: dict[str, Any] | None = None,
-         progress: Callable[[int, int], None] | None = None, on_batch=None, plots: bool = True,
+         progress: Callable[[int, int], None] | bool | None = None, on_batch=None, plots: bool = True,
          pruner: str = "none", **overrides: Any):
     """Tune ``study``'s ``search`` parameters: ``trials`` trials, ``batch`` at a time, written to ``out``.
 
@@ -38,6 +39,9 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
     ``resume=True`` continues the tuning kept in ``out`` (and ``storage``).
     ``pruner`` (``"median"`` or ``"halving"``; the study needs ``evaluation``
     rows) stops a trial that falls behind in the same run (:mod:`tdlab.tune.pruning`).
+    ``progress`` as for :func:`tdlab.run`: a callable is called as episodes
+    finish; ``True`` shows one bar for the whole tuning (each batch's episodes
+    added as it starts), ``None`` (the default) shows it in Jupyter only.
     ``overrides``/``set`` change the study as for :func:`tdlab.run`.
     Returns :class:`tdlab.tune.results.TuneResults`.
     """
@@ -76,6 +80,41 @@ def tune(study, *, trials: int, batch: int = 16, out: str | Path, storage: str |
         target.mkdir(parents=True, exist_ok=True)
         recorder = TuneRecorder(settings, optuna_study, target, url, plots=plots)
         recorder.write(final=False)  # the folder says what it is from the start (and --resume finds it)
-        tune_loop(settings, optuna_study, engine=engine, executor=options, progress=progress, on_batch=on_batch,
-                  after_batch=lambda record: recorder.batch_done(record))
+        with _tuning_bar(progress, on_batch) as (callback, batch_hook, clock):
+            tune_loop(settings, optuna_study, engine=engine, executor=options, progress=callback, on_batch=batch_hook,
+                      after_batch=lambda record: recorder.batch_done(record), clock=clock)
         return recorder.write(final=True)
+
+
+@contextmanager
+def _tuning_bar(progress, on_batch):
+    """``(progress callback, on_batch hook, clock)`` for the tuning: a callable as given, or one bar for it all.
+
+    ``progress`` is :func:`tune`'s: a callable (used as it is, no bar), ``True``
+    (a bar), ``False`` (none), ``None`` (a bar in Jupyter only, as
+    :func:`tdlab.run` shows one).
+    """
+    from tdlab.tune.runner import TuningClock
+
+    clock = TuningClock()
+    if callable(progress) or progress is False:
+        yield (progress if callable(progress) else None), on_batch, clock
+        return
+    from tdlab.progress_bar import RunProgress, in_jupyter
+
+    if progress is None and not in_jupyter():
+        yield None, on_batch, clock
+        return
+    from rich.console import Console
+
+    bar = RunProgress(0, clock, Console(stderr=True))
+
+    def batch_started(index: int, n_trials: int, seeds: int, episodes: int) -> None:
+        bar.extend(episodes)
+        bar.describe(f"tuning (batch {index + 1}: {n_trials} trials × {seeds} seeds)")
+        if on_batch is not None:
+            on_batch(index, n_trials, seeds, episodes)
+
+    with bar:
+        yield bar.progress, batch_started, clock
+        bar.describe("tuned")

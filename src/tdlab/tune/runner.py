@@ -234,7 +234,28 @@ def trial_configurations(prepared, trials: list) -> list[int]:
     return indices
 
 
-def run_batch(settings: TuneSettings, trials: list, *, engine: str, executor, progress, status, prepared_hook=None):
+class TuningClock:
+    """Seconds of simulation over a tuning's batches: the finished batches' and the running one's clock."""
+
+    def __init__(self) -> None:
+        self.done = 0.0
+        self.current = None
+
+    def batch(self):
+        """A fresh clock for the batch about to run (:func:`tdlab.api.execute` starts it)."""
+        from tdlab.executors.clock import SimulationClock
+
+        if self.current is not None:
+            self.done += self.current.seconds()
+        self.current = SimulationClock()
+        return self.current
+
+    def seconds(self) -> float:
+        return self.done + (self.current.seconds() if self.current is not None else 0.0)
+
+
+def run_batch(settings: TuneSettings, trials: list, *, engine: str, executor, progress, status, prepared_hook=None,
+              clock=None):
     """Run one batch's trials as one population; return its Results, each trial's configuration, the pruning.
 
     ``prepared_hook(prepared)`` is called once the population is built, before
@@ -250,7 +271,8 @@ def run_batch(settings: TuneSettings, trials: list, *, engine: str, executor, pr
     if prepared_hook is not None:
         prepared_hook(prepared)
     pruning = BatchPruning(prepared, trials, configs) if settings.pruner != "none" else None
-    results = execute(prepared, progress, executor=executor, status=status, stopper=pruning)
+    results = execute(prepared, progress, executor=executor, status=status, stopper=pruning,
+                      clock=clock.batch() if clock is not None else None)
     return results, configs, pruning
 
 
@@ -325,7 +347,7 @@ def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=N
               progress: Callable[[int, int], None] | None = None,
               on_batch: Callable[[int, int, int], None] | None = None,
               after_batch: Callable[[BatchRecord], None] | None = None,
-              status=None) -> list[BatchRecord]:
+              status=None, clock: TuningClock | None = None) -> list[BatchRecord]:
     """Ask, run and tell batches until ``settings.trials`` trials are finished; return what each batch did.
 
     ``on_batch(index, trials, seeds, episodes)`` is called before a batch runs (a
@@ -350,7 +372,7 @@ def tune_loop(settings: TuneSettings, study, *, engine: str = "auto", executor=N
             lambda prepared, i=batch_index, n=len(trials): on_batch(i, n, settings.seeds, prepared.total_episodes))
         # An interrupt or a failure here leaves the batch out of the storage: --resume draws it again.
         results, configs, pruning = run_batch(settings, trials, engine=engine, executor=executor, progress=progress,
-                                              status=status, prepared_hook=hook)
+                                              status=status, prepared_hook=hook, clock=clock)
         numbers_told = tell_batch(study, settings, trials, results, configs, batch_index, distributions, pruning)
         record = BatchRecord(batch_index, numbers_told, round(time.perf_counter() - started, 3),
                              results.run["simulation_seconds"], results.run["agent_steps"])
