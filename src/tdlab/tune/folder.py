@@ -16,8 +16,6 @@ not make.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 from tdlab.errors import UserError
@@ -73,27 +71,3 @@ def check_tune_target(directory: str | Path, resume: bool) -> Path:
         raise UserError(f"--out {shown}: holds files tdlab did not write ({', '.join(foreign[:3])}); move them out "
                         "first; nothing was changed")
     return path
-
-
-def write_file(path: Path, write) -> Path:
-    """Write a file whole or not at all: ``write(temporary_path)`` fills a hidden file beside ``path``, renamed into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".partial", dir=path.parent)
-    os.close(handle)
-    try:
-        write(Path(temporary))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return path
-
-
-def write_text(path: Path, text: str) -> Path:
-    """``text`` into ``path``, whole or not at all."""
-    from tdlab.out_files import write_atomically
-
-    return write_atomically(path, text)

@@ -8,7 +8,6 @@ returns and what :meth:`TuneResults.load` reads back from a folder.
 from __future__ import annotations
 
 import copy
-import datetime as dt
 import json
 import math
 import os
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from tdlab.out_files import write_atomically
 from tdlab.tune import folder as files
 from tdlab.tune.runner import BATCH_ATTR, PRUNED_ATTR, SUMMARY_ATTR, WHY_ATTR, BatchRecord, TuneSettings, finished_trials
 
@@ -70,7 +70,6 @@ class TuneRecorder:
     storage: str
     plots: bool = True
     batches: list[BatchRecord] = field(default_factory=list)
-    started: float = field(default_factory=lambda: dt.datetime.now(dt.timezone.utc).timestamp())
 
     def batch_done(self, record: BatchRecord) -> None:
         self.batches.append(record)
@@ -94,14 +93,14 @@ class TuneRecorder:
         import optuna
 
         table = trials_table(self.study)
-        files.write_text(self.out / files.TRIALS_FILE, table.to_csv(index=False))
+        write_atomically(self.out / files.TRIALS_FILE, table.to_csv(index=False))
         best = self._best()
         if best is not None:
             header = (f"# The best trial of a tdlab tuning: trial {best['number']}, {self.settings.objective} = "
                       f"{best['value']:.6g} ({self.settings.direction}).\n# `tdlab run` of this file reruns it "
                       "exactly (the same seeds).\n")
             text = yaml.safe_dump(best_study(self.settings, best["params"]), sort_keys=False, allow_unicode=True)
-            files.write_text(self.out / files.BEST_FILE, header + text)
+            write_atomically(self.out / files.BEST_FILE, header + text)
         skipped: dict[str, str] = {}
         if final and self.plots:
             skipped = self._draw(table)
@@ -130,7 +129,7 @@ class TuneRecorder:
             "optuna": optuna.__version__,
             **provenance.environment(),
         }
-        files.write_text(self.out / files.TUNE_FILE, json.dumps(info, indent=2, default=str) + "\n")
+        write_atomically(self.out / files.TUNE_FILE, json.dumps(info, indent=2, default=str) + "\n")
         return TuneResults(trials=table, run=info, folder=self.out, best_config=best_study(
             self.settings, best["params"]) if best else None)
 

@@ -26,11 +26,9 @@ import numbers
 import time
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 from tdlab.errors import UserError
-from tdlab.tune import folder as files
 from tdlab.tune.objective import DEFAULT_OBJECTIVE, check_objective
 from tdlab.tune.space import Parameter, parse_search
 
@@ -62,8 +60,9 @@ class TuneSettings:
     evaluation: tuple = (0, 0)                               # the study's (every, episodes) of evaluation rows
 
     def identity(self) -> dict:
-        """What must be the same for ``--resume`` to continue a stored tuning."""
-        return {"study": self.raw, "search": self.search, "objective": self.objective, "direction": self.direction}
+        """What must be the same for ``--resume`` to continue a stored tuning (as JSON holds it in the storage)."""
+        return json.loads(json.dumps({"study": self.raw, "search": self.search, "objective": self.objective,
+                                      "direction": self.direction}, default=str))
 
 
 @dataclass
@@ -75,17 +74,6 @@ class BatchRecord:
     seconds: float
     simulation_seconds: float
     agent_steps: int
-
-
-@dataclass
-class TuneOutcome:
-    """A finished (or resumed and finished) tuning: the Optuna study, the folder, what each batch did."""
-
-    study: Any
-    settings: TuneSettings
-    out: Path
-    storage: str
-    batches: list[BatchRecord] = field(default_factory=list)
 
 
 def prepare_tuning(study, *, trials: int, batch: int, objective: str = DEFAULT_OBJECTIVE,
@@ -182,10 +170,9 @@ def open_study(settings: TuneSettings, storage: str, resume: bool):
         if settings.name not in names:
             raise UserError(f"--resume: the storage holds no tuning of {settings.name!r} to continue")
         study = optuna.load_study(study_name=settings.name, storage=storage, sampler=sampler)
-        stored = study.user_attrs.get(SETTINGS_ATTR)
-        if stored != json.loads(json.dumps(settings.identity(), default=str)):
-            changed = [k for k in settings.identity() if (stored or {}).get(k) != json.loads(
-                json.dumps(settings.identity()[k], default=str))]
+        stored, identity = study.user_attrs.get(SETTINGS_ATTR) or {}, settings.identity()
+        if stored != identity:
+            changed = [k for k in identity if stored.get(k) != identity[k]]
             raise UserError(f"--resume: the tuning in the storage was made with another {', '.join(changed) or 'study'}"
                             "; resume it with the same study, search and objective, or tune into a new folder")
         return study
@@ -194,7 +181,7 @@ def open_study(settings: TuneSettings, storage: str, resume: bool):
                         "or give the study another name")
     study = optuna.create_study(study_name=settings.name, storage=storage, sampler=sampler,
                                 direction=settings.direction)
-    study.set_user_attr(SETTINGS_ATTR, json.loads(json.dumps(settings.identity(), default=str)))
+    study.set_user_attr(SETTINGS_ATTR, settings.identity())
     return study
 
 
